@@ -1,0 +1,473 @@
+"""Read and write CALVIN's on-disk dataset format.
+
+A dataset root holds two split directories, ``training/`` and ``validation/``;
+each split holds one ``episode_%07d.npz`` per control step (frame ids are
+global within the split) plus the metadata files ``ep_start_end_ids.npy``
+(inclusive ``[start, end]`` per recorded episode), ``scene_info.npy`` (a
+pickled ``{scene: [start, end]}`` dict) and
+``lang_annotations/auto_lang_ann.npy`` (a pickled annotation dict).
+
+The pickled ``.npy`` files are loaded with :func:`load_npy`, which never runs
+arbitrary pickles: only the handful of globals numpy arrays need are admitted.
+Frames are written uncompressed (``np.savez``): for 64x64 images that is about
+2.5x faster to write and ~15% faster to read than ``np.savez_compressed``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pickle
+import shutil
+import zipfile
+import zlib
+from collections.abc import Iterator, Mapping, Sequence
+from functools import cached_property
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Self
+
+import numpy as np
+from numpy.lib import format as npy_format
+
+SPLITS: tuple[str, ...] = ("training", "validation")
+EP_FILE = "ep_start_end_ids.npy"
+SCENE_FILE = "scene_info.npy"
+LANG_FILE = "lang_annotations/auto_lang_ann.npy"
+METADATA_FILES: tuple[str, ...] = (EP_FILE, SCENE_FILE, LANG_FILE)
+
+ROBOT_OBS_DIM = 15
+SCENE_OBS_DIM = 24
+#: ``robot_obs`` layout (15,); single values are width-1 slices.
+ROBOT_OBS: Mapping[str, slice] = MappingProxyType({
+    "tcp_pos": slice(0, 3), "tcp_orn": slice(3, 6),
+    "gripper_opening_width": slice(6, 7), "arm_joint_states": slice(7, 14),
+    "gripper_action": slice(14, 15),
+})
+#: ``scene_obs`` layout (24,); blocks are position (3) + euler angles (3).
+SCENE_OBS: Mapping[str, slice] = MappingProxyType({
+    "sliding_door": slice(0, 1), "drawer": slice(1, 2), "button": slice(2, 3),
+    "switch": slice(3, 4), "lightbulb": slice(4, 5), "green_light": slice(5, 6),
+    "red_block": slice(6, 12), "blue_block": slice(12, 18),
+    "pink_block": slice(18, 24),
+})
+#: Fixed shapes of the required vector keys of a frame.
+VECTOR_SHAPES: Mapping[str, tuple[int, ...]] = MappingProxyType({
+    "actions": (7,), "rel_actions": (7,),
+    "robot_obs": (ROBOT_OBS_DIM,), "scene_obs": (SCENE_OBS_DIM,),
+})
+IMAGE_KEYS: tuple[str, ...] = ("rgb_static", "rgb_gripper")
+REQUIRED_KEYS: tuple[str, ...] = (*VECTOR_SHAPES, "rgb_static")
+
+
+class DatasetError(ValueError):
+    """A dataset file is missing, malformed or unsafe; names the file."""
+
+    def __init__(self, path: str | os.PathLike[str], message: str) -> None:
+        self.path = Path(path)
+        self.message = message
+        super().__init__(f"{self.path}: {message}")
+
+
+def frame_name(idx: int) -> str:
+    """File name of frame ``idx`` (``episode_%07d.npz``)."""
+    if idx < 0:
+        raise ValueError(f"frame index must be >= 0, got {idx}")
+    return f"episode_{idx:07d}.npz"
+
+
+# --------------------------------------------------------------- safe loading
+def _allowed_globals() -> dict[tuple[str, str], Any]:
+    """The only globals a pickled numpy object array may reference."""
+    try:
+        from numpy._core import multiarray, numeric
+    except ImportError:  # numpy < 2
+        from numpy.core import multiarray, numeric  # type: ignore[no-redef]
+    allowed: dict[tuple[str, str], Any] = {
+        ("numpy", "ndarray"): np.ndarray,
+        ("numpy", "dtype"): np.dtype,
+    }
+    # numpy 1.x writes numpy.core.*, numpy 2.x numpy._core.*; both resolve to
+    # the same objects here (without importing the deprecated numpy.core shim).
+    for pkg in ("numpy.core", "numpy._core"):
+        allowed[(f"{pkg}.multiarray", "_reconstruct")] = multiarray._reconstruct
+        allowed[(f"{pkg}.multiarray", "scalar")] = multiarray.scalar
+        allowed[(f"{pkg}.numeric", "_frombuffer")] = numeric._frombuffer  # protocol 5
+    for t in (set, frozenset, complex, slice):  # not opcodes in protocols <= 3
+        allowed[("builtins", t.__name__)] = t
+    return allowed
+
+
+_ALLOWED_GLOBALS = _allowed_globals()
+
+
+class _SafeUnpickler(pickle.Unpickler):
+    """Unpickler admitting only numpy array reconstruction and builtin values."""
+
+    def __init__(self, file: Any, path: Path) -> None:
+        super().__init__(file, fix_imports=False)
+        self._path = path
+
+    def find_class(self, module: str, name: str) -> Any:
+        """Resolve an allow-listed global or refuse with :class:`DatasetError`."""
+        obj = _ALLOWED_GLOBALS.get((module, name))
+        if obj is None:
+            raise DatasetError(self._path, f"refused pickle global {module}.{name}")
+        return obj
+
+    def persistent_load(self, pid: Any) -> Any:
+        """Refuse persistent ids (never produced by ``np.save``)."""
+        raise DatasetError(self._path, "refused pickle persistent id")
+
+
+def load_npy(path: str | os.PathLike[str]) -> np.ndarray:
+    """Load a ``.npy`` file; object arrays are unpickled with an allow-list.
+
+    Plain arrays are loaded with ``allow_pickle=False``. Any problem (missing
+    file, bad header, refused pickle global, corrupt payload) raises
+    :class:`DatasetError` naming the file.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            version = npy_format.read_magic(f)
+            if version == (1, 0):
+                shape, _, dtype = npy_format.read_array_header_1_0(f)
+            elif version == (2, 0):
+                shape, _, dtype = npy_format.read_array_header_2_0(f)
+            else:  # 3.0+ is only written for non-latin-1 field names: not pickles
+                dtype = np.dtype(np.uint8)
+            if not dtype.hasobject:
+                arr = np.load(path, allow_pickle=False)
+            else:
+                arr = _SafeUnpickler(f, path).load()
+                if not isinstance(arr, np.ndarray) or arr.shape != shape:
+                    raise DatasetError(path, f"pickled payload is not an array of shape {shape}")
+    except DatasetError:
+        raise
+    except FileNotFoundError:
+        raise DatasetError(path, "file is missing") from None
+    except (OSError, EOFError, ValueError, SyntaxError, TypeError, AttributeError,
+            KeyError, IndexError, MemoryError, pickle.UnpicklingError) as e:
+        raise DatasetError(path, f"unreadable .npy file ({type(e).__name__}: {e})") from e
+    return arr
+
+
+def load_pickled_dict(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Load a ``.npy`` holding a pickled dict (0-d object array) safely."""
+    arr = load_npy(path)
+    if arr.shape != () or arr.dtype != object or not isinstance(arr.item(), dict):
+        raise DatasetError(path, f"expected a pickled dict, got array {arr.dtype}{arr.shape}")
+    return arr.item()
+
+
+# ------------------------------------------------------------------- checking
+def check_frame(arrays: Mapping[str, np.ndarray], path: str | os.PathLike[str],
+                present: Sequence[str] | None = None) -> None:
+    """Check a frame's schema; ``present`` lists the keys stored (default: ``arrays``).
+
+    Required keys must be present; known keys among ``arrays`` must have the
+    CALVIN shape/dtype; unknown extra keys are tolerated.
+    """
+    names = set(arrays if present is None else present)
+    missing = [k for k in REQUIRED_KEYS if k not in names]
+    if missing:
+        raise DatasetError(path, f"frame lacks required keys {missing}")
+    for key, arr in arrays.items():
+        if key in VECTOR_SHAPES:
+            if arr.shape != VECTOR_SHAPES[key] or arr.dtype.kind != "f":
+                raise DatasetError(path, f"{key} has {arr.dtype}{arr.shape}, "
+                                         f"expected float {VECTOR_SHAPES[key]}")
+        elif key in IMAGE_KEYS and (arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8):
+            raise DatasetError(path, f"{key} has {arr.dtype}{arr.shape}, expected uint8 (H,W,3)")
+
+
+def _check_episodes(eps: np.ndarray, path: Path) -> np.ndarray:
+    """Validate an (N,2) inclusive episode array; return it as int64."""
+    if eps.ndim != 2 or eps.shape[1] != 2 or eps.dtype.kind not in "iu":
+        raise DatasetError(path, f"expected an (N,2) int array, got {eps.dtype}{eps.shape}")
+    eps = eps.astype(np.int64)
+    if (eps < 0).any() or (eps[:, 0] > eps[:, 1]).any():
+        raise DatasetError(path, "episode ranges must be non-negative with start <= end")
+    s = eps[np.argsort(eps[:, 0], kind="stable")]
+    if (s[1:, 0] <= s[:-1, 1]).any():
+        raise DatasetError(path, "episode ranges overlap")
+    return eps
+
+
+def _check_scene_info(info: Any, path: Path) -> dict[str, list[int]]:
+    """Validate ``{scene: [start, end]}``; return it with python ints."""
+    if not isinstance(info, Mapping):
+        raise DatasetError(path, f"scene_info must be a dict, got {type(info).__name__}")
+    out: dict[str, list[int]] = {}
+    for name, rng in info.items():
+        try:
+            start, end = (int(v) for v in rng)
+        except (TypeError, ValueError):
+            raise DatasetError(path, f"scene {name!r} range {rng!r} is not [start, end]") from None
+        if not isinstance(name, str) or start < 0 or start > end:
+            raise DatasetError(path, f"scene {name!r} has invalid range [{start}, {end}]")
+        out[name] = [start, end]
+    return out
+
+
+def _check_lang(lang: Any, path: Path, eps: np.ndarray | None = None) -> None:
+    """Check the annotation dict's structure and, given ``eps``, its windows."""
+    try:
+        indx, ann = lang["info"]["indx"], lang["language"]["ann"]
+        task, emb = lang["language"]["task"], lang["language"]["emb"]
+        lens = (len(ann), len(task), len(indx))
+        win = np.asarray(indx, dtype=np.int64).reshape(-1, 2)
+    except (KeyError, TypeError, ValueError) as e:
+        raise DatasetError(path, f"malformed annotation dict ({e!r})") from None
+    if not (lens[0] == lens[1] == lens[2] == len(win)):
+        raise DatasetError(path, f"len(ann), len(task), len(indx) = {lens} differ "
+                                 "(or indx is not a list of (start, end))")
+    if not isinstance(emb, np.ndarray) or emb.ndim != 3 or emb.shape[:2] != (len(ann), 1):
+        shape = getattr(emb, "shape", type(emb).__name__)
+        raise DatasetError(path, f"emb has shape {shape}, expected ({len(ann)}, 1, D)")
+    if (win[:, 0] > win[:, 1]).any():
+        raise DatasetError(path, "annotation window with start > end")
+    if eps is not None and len(win):
+        order = np.argsort(eps[:, 0])
+        starts, ends = eps[order, 0], eps[order, 1]
+        j = np.searchsorted(starts, win[:, 0], side="right") - 1
+        bad = (j < 0) | (win[:, 1] > ends[np.maximum(j, 0)])
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise DatasetError(path, f"annotation {k} window {tuple(win[k])} is not within "
+                                     f"one episode of {EP_FILE}")
+
+
+# -------------------------------------------------------------------- reading
+class CalvinSplit:
+    """Read access to one split directory (e.g. ``<root>/training``)."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        if not self.path.is_dir():
+            raise DatasetError(self.path, "split directory is missing")
+
+    def __repr__(self) -> str:
+        return f"CalvinSplit({str(self.path)!r})"
+
+    def frame_path(self, idx: int) -> Path:
+        """Path of frame ``idx``."""
+        return self.path / frame_name(idx)
+
+    @cached_property
+    def ep_start_end_ids(self) -> np.ndarray:
+        """(N,2) int64 inclusive ``[start, end]`` frame ids per episode."""
+        path = self.path / EP_FILE
+        return _check_episodes(load_npy(path), path)
+
+    @cached_property
+    def scene_info(self) -> dict[str, list[int]]:
+        """``{scene name: [start, end]}``."""
+        path = self.path / SCENE_FILE
+        return _check_scene_info(load_pickled_dict(path), path)
+
+    @cached_property
+    def lang(self) -> dict[str, Any]:
+        """The language annotation dict (structure-checked)."""
+        path = self.path / LANG_FILE
+        lang = load_pickled_dict(path)
+        _check_lang(lang, path)
+        return lang
+
+    def frame(self, idx: int, keys: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+        """Load frame ``idx`` (all keys, or ``keys``) with a schema check."""
+        path = self.frame_path(idx)
+        try:
+            npz = np.load(path, allow_pickle=False)
+            if not isinstance(npz, np.lib.npyio.NpzFile):
+                raise DatasetError(path, "not an npz archive")
+            with npz:
+                names = list(npz.files)
+                wanted = names if keys is None else list(keys)
+                unknown = [k for k in wanted if k not in names]
+                if unknown:
+                    raise DatasetError(path, f"frame lacks requested keys {unknown}")
+                arrays = {k: npz[k] for k in wanted}
+        except DatasetError:
+            raise
+        except FileNotFoundError:
+            raise DatasetError(path, "frame file is missing") from None
+        except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile, zlib.error) as e:
+            raise DatasetError(path, f"corrupt frame file ({type(e).__name__}: {e})") from e
+        check_frame(arrays, path, present=names)
+        return arrays
+
+    def frames(self, start: int, end: int,
+               keys: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+        """Stack frames ``start..end`` (inclusive, like CALVIN) per key.
+
+        ``keys`` defaults to the keys of frame ``start``; every frame must have them.
+        """
+        if end < start:
+            raise ValueError(f"end {end} < start {start}")
+        first = self.frame(start, keys)
+        stacks = {k: [v] for k, v in first.items()}
+        for i in range(start + 1, end + 1):
+            for k, v in self.frame(i, list(stacks)).items():
+                stacks[k].append(v)
+        out = {}
+        for k, v in stacks.items():
+            try:
+                out[k] = np.stack(v)
+            except ValueError:
+                raise DatasetError(self.path, f"frames {start}..{end}: {k} shapes differ") from None
+        return out
+
+    def validate(self, sample: int | None = None, seed: int = 0) -> int:
+        """Check metadata consistency and the schema of all (or ``sample``) frames.
+
+        Returns the number of frames checked; raises :class:`DatasetError`.
+        """
+        eps = self.ep_start_end_ids
+        self.scene_info  # noqa: B018 - loading checks it
+        _check_lang(self.lang, self.path / LANG_FILE, eps)
+        ids = np.concatenate([np.arange(a, b + 1) for a, b in eps] or [np.zeros(0, np.int64)])
+        if sample is not None and sample < len(ids):
+            ids = np.sort(np.random.default_rng(seed).choice(ids, size=sample, replace=False))
+        image_shapes: dict[str, tuple[int, ...]] = {}
+        for i in ids:
+            for key, arr in self.frame(int(i)).items():
+                if key in IMAGE_KEYS and image_shapes.setdefault(key, arr.shape) != arr.shape:
+                    raise DatasetError(self.frame_path(int(i)), f"{key} shape {arr.shape} differs "
+                                                                f"from {image_shapes[key]}")
+        return len(ids)
+
+
+def open_split(root: str | os.PathLike[str], split: str) -> CalvinSplit:
+    """Open ``<root>/<split>``; :class:`DatasetError` if it is missing."""
+    path = Path(root) / split
+    if not path.is_dir():
+        raise DatasetError(path, f"split directory {split!r} is missing from dataset root")
+    return CalvinSplit(path)
+
+
+def is_complete(root: str | os.PathLike[str]) -> bool:
+    """Whether ``root`` has both splits with all metadata and episode end frames."""
+    try:
+        for split in SPLITS:
+            sp = Path(root) / split
+            if not all((sp / name).is_file() for name in METADATA_FILES):
+                return False
+            eps = CalvinSplit(sp).ep_start_end_ids
+            if not all(sp.joinpath(frame_name(int(i))).is_file() for i in eps.ravel()):
+                return False
+    except DatasetError:
+        return False
+    return True
+
+
+# -------------------------------------------------------------------- writing
+class CalvinWriter:
+    """Write one split directory; use as a context manager and call :meth:`commit`.
+
+    Leaving the ``with`` block cleanly without :meth:`commit` raises, since
+    the split would lack its metadata.
+    """
+
+    def __init__(self, split_dir: str | os.PathLike[str], *, compress: bool = False) -> None:
+        self.path = Path(split_dir)
+        self.compress = compress
+        self.committed = False
+        self._written: set[int] = set()
+
+    def __enter__(self) -> Self:
+        self.path.mkdir(parents=True, exist_ok=True)
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        if exc_type is None and not self.committed:
+            raise DatasetError(self.path, "CalvinWriter closed without commit()")
+
+    def write_frame(self, idx: int, **arrays: Any) -> Path:
+        """Write frame ``idx`` as ``episode_%07d.npz`` after a schema check."""
+        path = self.path / frame_name(idx)
+        data = {k: np.asarray(v) for k, v in arrays.items()}
+        check_frame(data, path)
+        (np.savez_compressed if self.compress else np.savez)(path, **data)
+        self._written.add(int(idx))
+        return path
+
+    def commit(self, ep_start_end_ids: Any, scene_info: Mapping[str, Sequence[int]],
+               lang: Mapping[str, Any]) -> None:
+        """Write the split metadata after checking it against the frames."""
+        eps = _check_episodes(np.asarray(ep_start_end_ids), self.path / EP_FILE)
+        missing = [i for a, b in eps for i in range(a, b + 1)
+                   if i not in self._written and not (self.path / frame_name(int(i))).is_file()]
+        if missing:
+            raise DatasetError(self.path, f"{len(missing)} frames of {EP_FILE} are not written "
+                                          f"(first: {frame_name(int(missing[0]))})")
+        scenes = _check_scene_info(scene_info, self.path / SCENE_FILE)
+        lang_path = self.path / LANG_FILE
+        try:
+            language = dict(lang["language"])
+            language.update(ann=[str(a) for a in language["ann"]],
+                            task=[str(t) for t in language["task"]],
+                            emb=np.asarray(language["emb"], dtype=np.float32))
+            info = dict(lang["info"])
+            info.update(episodes=list(info.get("episodes", [])),
+                        indx=[(int(s), int(e)) for s, e in info["indx"]])
+        except (KeyError, TypeError, ValueError) as e:
+            raise DatasetError(lang_path, f"malformed annotation dict ({e!r})") from None
+        ann = {**lang, "info": info, "language": language}
+        _check_lang(ann, lang_path, eps)
+        np.save(self.path / EP_FILE, eps, allow_pickle=False)
+        np.save(self.path / SCENE_FILE, np.array(scenes, dtype=object), allow_pickle=True)
+        lang_path.parent.mkdir(exist_ok=True)
+        np.save(lang_path, np.array(ann, dtype=object), allow_pickle=True)
+        load_pickled_dict(self.path / SCENE_FILE)  # the safe reader must accept what we wrote
+        load_pickled_dict(lang_path)
+        self.committed = True
+
+
+@contextlib.contextmanager
+def atomic_dir(final_path: str | os.PathLike[str], *, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a temp dir next to ``final_path``; rename it into place on clean exit.
+
+    Refuses (:class:`DatasetError`) when ``final_path`` exists and is not an
+    empty directory, unless ``overwrite``; on an exception the temp dir is
+    removed and ``final_path`` is left untouched.
+    """
+    final = Path(final_path)
+
+    def check() -> bool:
+        if not os.path.lexists(final):
+            return False
+        if not final.is_dir():
+            raise DatasetError(final, "exists and is not a directory")
+        nonempty = any(final.iterdir())
+        if nonempty and not overwrite:
+            raise DatasetError(final, "already exists and is not empty (overwrite=False)")
+        return nonempty
+
+    check()
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.parent / f".{final.name}.tmp-{os.getpid()}"
+    if os.path.lexists(tmp):  # stale leftover of a killed run with our pid
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    try:
+        yield tmp
+        if not check():
+            if final.is_dir():
+                final.rmdir()
+            os.rename(tmp, final)
+        else:
+            old = final.parent / f".{final.name}.old-{os.getpid()}"
+            if os.path.lexists(old):
+                shutil.rmtree(old)
+            os.rename(final, old)
+            try:
+                os.rename(tmp, final)
+            except BaseException:
+                os.rename(old, final)
+                raise
+            shutil.rmtree(old)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -1,0 +1,280 @@
+"""Scripted experts: one closed-loop plan per CALVIN task, from privileged simulator state,
+emitting CALVIN relative actions. Plans re-grasp, re-approach or re-push when a step fails.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Generator, Iterator
+
+import numpy as np
+
+from mowm.sim.skills import Actions, Skills, closing_yaw
+from mowm.sim.robot import wrap
+
+COLOURS = ("red", "blue", "pink")
+
+
+def _block(task: str) -> str:
+    for c in COLOURS:
+        if f"_{c}_" in task:
+            return f"block_{c}"
+    raise ValueError(task)
+
+
+class Expert(Skills):
+    """Plans for every task of the play table."""
+
+    # -- tasks on blocks -----------------------------------------------------------------------
+    def rotate(self, name: str, sign: int) -> Actions:
+        ref = math.pi / 2 - sign * math.pi / 4
+        for _ in range(3):
+            p0, yaw0 = self.block_pose(name)
+            if not (yield from self.pick(name, lift=0.03, ref=ref)):
+                continue
+            tcp = self.tcp()
+            yield from self.move(tcp, self.yaw() + sign * math.radians(88), grip=-1, speed=0.5,
+                                 tol=0.01, max_steps=60)
+            z = self.grasp_height(name) - (self.block_pose(name)[0][2] - p0[2]) + 0.004
+            yield from self.move((tcp[0], tcp[1], z), grip=-1, speed=0.3, tol=0.01, max_steps=40)
+            yield from self.open_gripper(8)
+            yield from self.lift_to_safe(grip=1, z=self.tcp()[2] + 0.06)
+            turned = wrap(self.block_pose(name)[1] - yaw0) * sign
+            if turned > math.radians(62):
+                return True
+        return False
+
+    def push_to(self, name: str, goal, tol: float = 0.01, max_steps: int = 260,
+                stop: Callable[[], bool] | None = None) -> Actions:
+        """Closed-loop point pushing of a block towards ``goal`` (x, y) on the desk."""
+        goal = np.asarray(goal, dtype=float)
+        radius = 0.5 * float(np.hypot(*self.block_size(name)[:2])) + 0.004
+        z = 0.018
+        steps = 0
+        engaged = False
+        while steps < max_steps:
+            b = self.block_pose(name)[0]
+            g = goal - b[:2]
+            dist = float(np.linalg.norm(g))
+            if dist < tol or (stop is not None and stop()):
+                break
+            d = g / dist
+            behind = b[:2] - d * (radius + 0.012)
+            yaw = closing_yaw(math.atan2(d[1], d[0]) + math.pi / 2, self.yaw())
+            tcp = self.tcp()
+            off = tcp[:2] - behind
+            lateral = abs(off[0] * -d[1] + off[1] * d[0])
+            if not engaged or lateral > 0.015 or np.dot(off, d) > 0.02 or np.dot(off, d) < -0.04:
+                yield from self.lift_to_safe(grip=-1, z=max(tcp[2], 0.07))
+                yield from self.move((*behind - d * 0.02, 0.07), yaw, grip=-1, tol=0.01, speed=0.5)
+                yield from self.move((*behind - d * 0.02, z), yaw, grip=-1, tol=0.01, speed=0.35)
+                engaged = True
+                steps += 1
+                continue
+            step = min(0.35, dist / 0.02 + 0.05)
+            aim = np.array([*(behind + d * 0.02), z])
+            yield self.action_towards(aim, yaw, -1, speed=step)
+            steps += 1
+        yield from self.lift_to_safe(grip=-1, z=0.08)
+        return True
+
+    def push(self, name: str, sign: int) -> Actions:
+        start = self.block_pose(name)[0]
+        goal = start[:2] + np.array([sign * 0.135, 0.0])
+        yield from self.push_to(name, goal, stop=lambda: (
+            (self.block_pose(name)[0][0] - start[0]) * sign > 0.125))
+        return (self.block_pose(name)[0][0] - start[0]) * sign > 0.1
+
+    def lift(self, name: str) -> Actions:
+        return (yield from self.pick(name, lift=0.12))
+
+    def place_held(self, target_xy, surface_z: float, block_yaw: float | None) -> Actions:
+        """Put the held block down with its bottom just above ``surface_z``."""
+        name = self.held_block()
+        if name is None:
+            return False
+        p, yaw = self.block_pose(name)
+        dz = self.tcp()[2] - p[2]
+        h = self.block_size(name)[2]
+        tyaw = self.yaw()
+        if block_yaw is not None:
+            diff = wrap(block_yaw - yaw)
+            diff = (diff + math.pi / 2) % math.pi - math.pi / 2
+            tyaw = tyaw + diff
+        pos = (target_xy[0], target_xy[1], surface_z + h / 2 + 0.008 + dz)
+        yield from self.release_at(pos, tyaw)
+        return True
+
+    def stack(self) -> Actions:
+        for _ in range(3):
+            name = self.held_block()
+            if name is None:
+                return False
+            base = self._stack_base(name)
+            if base is None:
+                return False
+            bp, byaw = self.block_pose(base)
+            top = bp[2] + self.block_size(base)[2] / 2
+            yield from self.place_held(bp[:2], top, byaw)
+            if self._on_block(name):
+                return True
+            if not (yield from self.pick(name, lift=0.12)):
+                return False
+        return False
+
+    def unstack(self) -> Actions:
+        top = next((n for n in self.env.blocks if self._on_block(n)), None)
+        if top is None:
+            return False
+        if not (yield from self.pick(top, lift=0.1)):
+            return False
+        spot = self._free_spot(exclude=top)
+        yield from self.place_held(spot, 0.0, None)
+        return True
+
+    # -- furniture -------------------------------------------------------------------------
+    def slider(self, direction: str) -> Actions:
+        lay = self.env.layout
+        for _ in range(3):
+            s0 = self._door("base__slide")
+            goal = lay.slider_range - 0.012 if direction == "left" else 0.012
+            sign = -1 if direction == "left" else 1  # lid moves -x when the state grows
+            knob = np.array([lay.lid_x(s0), lay.slider_y - 0.07 + 0.04, lay.lid_z + 0.03])
+            start = knob - np.array([sign * 0.034, 0, 0])
+            end_x = lay.lid_x(goal) - sign * 0.028
+            yield from self.push_line(start, (end_x, start[1], start[2]), math.pi)
+            yield from self.lift_to_safe(grip=-1)
+            if abs(self._door("base__slide") - s0) > 0.16:
+                return True
+        return False
+
+    def drawer(self, direction: str) -> Actions:
+        lay = self.env.layout
+        for _ in range(3):
+            s0 = self._door("base__drawer")
+            h = np.array(lay.drawer_handle(s0))
+            if direction == "open":
+                start = h + np.array([0, 0.033, -0.002])
+                end = np.array(lay.drawer_handle(0.18)) + np.array([0, 0.033, -0.002])
+            else:
+                start = h + np.array([0, -0.03, 0.0])
+                end = np.array(lay.drawer_handle(0.0)) + np.array([0, -0.016, 0.0])
+            yield from self.travel(start + np.array([0, 0, 0.1]), math.pi / 2, grip=-1)
+            yield from self.move(start, math.pi / 2, grip=-1, speed=0.3)
+            yield from self.move(end, math.pi / 2, grip=-1, speed=0.3, max_steps=90, settle=5)
+            p = self.tcp()
+            yield from self.move((p[0], p[1] - 0.03 if direction == "close" else p[1], 0.08),
+                                 grip=-1, tol=0.02)
+            if abs(self._door("base__drawer") - s0) > 0.13:
+                return True
+        return False
+
+    def button(self) -> Actions:
+        lay = self.env.layout
+        for _ in range(3):
+            led0 = self.env.lights["led"]
+            yield from self.travel((lay.button_x, lay.button_y, 0.06), math.pi, grip=-1)
+            yield from self.move((lay.button_x, lay.button_y, 0.008), grip=-1, speed=0.3,
+                                 max_steps=30, settle=3)
+            yield from self.hold(3)
+            yield from self.move((lay.button_x, lay.button_y, 0.07), grip=-1, tol=0.01)
+            if self.env.lights["led"] != led0:
+                return True
+        return False
+
+    def switch(self, on: bool) -> Actions:
+        lay = self.env.layout
+        for _ in range(3):
+            s = self.env._joint("base__switch")
+            sign = 1 if on else -1
+            start = (lay.switch_x + s - sign * 0.036, lay.switch_y, 0.035)
+            end = (lay.switch_x + (0.074 if on else 0.006) - sign * 0.032, lay.switch_y, 0.035)
+            yield from self.push_line(start, end, math.pi)
+            yield from self.lift_to_safe(grip=-1, z=0.1)
+            if self.env.lights["lightbulb"] == int(on):
+                return True
+        return False
+
+    def place_in_slider(self) -> Actions:
+        lay = self.env.layout
+        side = "left" if self._door("base__slide") < lay.slider_range / 2 else "right"
+        return (yield from self.place_held(lay.slider_compartment(side), lay.plank_z, 0.0))
+
+    def place_in_drawer(self) -> Actions:
+        lay = self.env.layout
+        s = self._door("base__drawer")
+        return (yield from self.place_held((lay.drawer_x, lay.desk_front - s + 0.07),
+                                           lay.drawer_centre(s)[2], math.pi / 2))
+
+    def push_into_drawer(self) -> Actions:
+        lay = self.env.layout
+        name = next((n for n in self.env.blocks if self._on_table(n)), None)
+        if name is None:
+            return False
+        b = self.block_pose(name)[0]
+        gx = float(np.clip(b[0], lay.drawer_x - 0.05, lay.drawer_x + 0.05))
+        yield from self.push_to(name, (gx, lay.desk_front - 0.06),
+                                stop=lambda: self.block_pose(name)[0][2] < -0.03)
+        return True
+
+    # -- dispatch --------------------------------------------------------------------------
+    def plan(self, task: str) -> Generator[np.ndarray, None, bool]:
+        """The plan generator of ``task`` (a CALVIN task name)."""
+        if task.startswith("rotate_"):
+            return self.rotate(_block(task), 1 if task.endswith("left") else -1)
+        if task.startswith("push_into"):
+            return self.push_into_drawer()
+        if task.startswith("push_"):
+            return self.push(_block(task), 1 if task.endswith("right") else -1)
+        if task.startswith("lift_"):
+            return self.lift(_block(task))
+        table: dict[str, Callable[[], Actions]] = {
+            "move_slider_left": lambda: self.slider("left"),
+            "move_slider_right": lambda: self.slider("right"),
+            "open_drawer": lambda: self.drawer("open"),
+            "close_drawer": lambda: self.drawer("close"),
+            "turn_on_led": self.button, "turn_off_led": self.button,
+            "turn_on_lightbulb": lambda: self.switch(True),
+            "turn_off_lightbulb": lambda: self.switch(False),
+            "stack_block": self.stack, "unstack_block": self.unstack,
+            "place_in_slider": self.place_in_slider, "place_in_drawer": self.place_in_drawer,
+        }
+        if task not in table:
+            raise ValueError(f"no expert for task {task!r}")
+        return table[task]()
+
+    # -- helpers ---------------------------------------------------------------------------
+    def _door(self, name: str) -> float:
+        return self.env._joint(name)
+
+    def _contact_bodies(self, name: str) -> set[tuple[int, int]]:
+        uid = self.env.blocks[name]
+        return {(c[2], c[4]) for c in self.pb.getContactPoints(bodyA=uid)}
+
+    def _on_block(self, name: str) -> bool:
+        uids = {u for n, u in self.env.blocks.items() if n != name}
+        bodies = {b for b, _ in self._contact_bodies(name)}
+        return bool(bodies & uids) and self.env.table not in bodies and self.robot.uid not in bodies
+
+    def _on_table(self, name: str) -> bool:
+        return (self.env.table, -1) in self._contact_bodies(name)
+
+    def _stack_base(self, held: str) -> str | None:
+        prefs = [n for n in ("block_red", "block_pink", "block_blue") if n != held]
+        return next((n for n in prefs if self._on_table(n)), None)
+
+    def _free_spot(self, exclude: str) -> tuple[float, float]:
+        x0, x1, y0, y1 = self.env.layout.block_region
+        others = [self.block_pose(n)[0][:2] for n in self.env.blocks if n != exclude]
+        best, best_d = (0.0, (y0 + y1) / 2), -1.0
+        for x in np.linspace(x0 + 0.03, x1 - 0.03, 9):
+            for y in np.linspace(y0, y1, 4):
+                d = min(np.linalg.norm(np.array([x, y]) - o) for o in others)
+                if d > best_d:
+                    best, best_d = (float(x), float(y)), d
+        return best
+
+
+def run_plan(plan: Generator[np.ndarray, None, bool]) -> Iterator[np.ndarray]:
+    """Iterate a plan's actions (the return value is dropped)."""
+    yield from plan
