@@ -28,6 +28,7 @@ DOORS = {"base__slide": "slide_link", "base__drawer": "drawer_link"}
 BUTTON_TRIGGER = 0.008
 SWITCH_TRIGGER = 0.04
 SETTLE_STEPS = 12
+FLOOR_Z = -0.64
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,10 @@ class PlayTableEnv:
             self.links[info[12].decode()] = j
             self.joints[info[1].decode()] = j
         self._apply_texture()
+        floor = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=(2, 2, 0.01))
+        floor_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=(2, 2, 0.01),
+                                         rgbaColor=(0.55, 0.55, 0.57, 1))
+        pb.createMultiBody(0, floor, floor_vis, basePosition=(0, 0, FLOOR_Z - 0.01))
         self.robot = Panda(pb, assets.panda_urdf(self.cfg.robot_visual))
         self.blocks = {}
         for spec in assets.BLOCKS:

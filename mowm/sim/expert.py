@@ -9,10 +9,11 @@ from collections.abc import Callable, Generator, Iterator
 
 import numpy as np
 
-from mowm.sim.skills import Actions, Skills, closing_yaw
+from mowm.sim.skills import YAW_CENTER, Actions, Skills, closing_yaw
 from mowm.sim.robot import wrap
 
 COLOURS = ("red", "blue", "pink")
+HOLDING_TASKS = ("place_in_slider", "place_in_drawer", "stack_block")
 
 
 def _block(task: str) -> str:
@@ -27,14 +28,15 @@ class Expert(Skills):
 
     # -- tasks on blocks -----------------------------------------------------------------------
     def rotate(self, name: str, sign: int) -> Actions:
-        ref = math.pi / 2 - sign * math.pi / 4
+        # grasp at a yaw from which joint 7 can still turn the block by 88 degrees
+        ref = YAW_CENTER + (0.45 if sign < 0 else -1.1)
         for _ in range(3):
             p0, yaw0 = self.block_pose(name)
-            if not (yield from self.pick(name, lift=0.03, ref=ref)):
+            if not (yield from self.pick(name, lift=0.03, ref=ref, canonical=False)):
                 continue
             tcp = self.tcp()
             yield from self.move(tcp, self.yaw() + sign * math.radians(88), grip=-1, speed=0.5,
-                                 tol=0.01, max_steps=60)
+                                 tol=0.01, max_steps=60, canonical=False)
             z = self.grasp_height(name) - (self.block_pose(name)[0][2] - p0[2]) + 0.004
             yield from self.move((tcp[0], tcp[1], z), grip=-1, speed=0.3, tol=0.01, max_steps=40)
             yield from self.open_gripper(8)
@@ -60,7 +62,7 @@ class Expert(Skills):
                 break
             d = g / dist
             behind = b[:2] - d * (radius + 0.012)
-            yaw = closing_yaw(math.atan2(d[1], d[0]) + math.pi / 2, self.yaw())
+            yaw = closing_yaw(math.atan2(d[1], d[0]) + math.pi / 2)
             tcp = self.tcp()
             off = tcp[:2] - behind
             lateral = abs(off[0] * -d[1] + off[1] * d[0])
@@ -219,7 +221,31 @@ class Expert(Skills):
 
     # -- dispatch --------------------------------------------------------------------------
     def plan(self, task: str) -> Generator[np.ndarray, None, bool]:
-        """The plan generator of ``task`` (a CALVIN task name)."""
+        """The plan generator of ``task`` (a CALVIN task name).
+
+        A task that does not use the held block first lets go of it (CALVIN's subtasks end the
+        moment the oracle reports success, often with the block still in the fingers)."""
+        body = self._plan(task)
+        if task in HOLDING_TASKS:
+            return body
+        return self._then(self._let_go(), body)
+
+    def _let_go(self) -> Actions:
+        tcp = self.tcp()
+        near = any(np.linalg.norm(self.block_pose(n)[0] - tcp) < 0.07 for n in self.env.blocks)
+        if near:
+            if self.robot.gripper_action < 0:
+                yield from self.open_gripper(10)
+            p = self.tcp()
+            yield from self.move((p[0], p[1], p[2] + 0.05), grip=1, tol=0.015, max_steps=20)
+        return True
+
+    @staticmethod
+    def _then(first: Actions, second: Actions) -> Actions:
+        yield from first
+        return (yield from second)
+
+    def _plan(self, task: str) -> Generator[np.ndarray, None, bool]:
         if task.startswith("rotate_"):
             return self.rotate(_block(task), 1 if task.endswith("left") else -1)
         if task.startswith("push_into"):

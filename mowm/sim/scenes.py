@@ -30,7 +30,7 @@ class Layout:
     light_y: float
     desk_front: float = 0.22
     desk_size: tuple[float, float] = (1.0, 0.5)
-    slider_y: float = 0.60
+    slider_y: float = 0.63
     slider_width: float = 0.44
     slider_range: float = 0.22
     plank_z: float = 0.05
@@ -39,7 +39,7 @@ class Layout:
     drawer_range: float = 0.20
     switch_range: float = 0.08
     lid_rgba: tuple[float, float, float, float] = (0.45, 0.3, 0.18, 1.0)
-    block_region: tuple[float, float, float, float] = (-0.27, 0.27, 0.31, 0.45)
+    block_region: tuple[float, float, float, float] = (-0.27, 0.27, 0.30, 0.43)
 
     @property
     def lid_rgba_str(self) -> str:

@@ -109,10 +109,17 @@ def _build_conditions() -> dict[str, tuple[Branch, ...]]:
         table[f"lift_{colour}_block_drawer"] = (
             _br({key: "drawer", "drawer": "open", "grasped": 0}, held),
         )
+    # The block goes into the half the door leaves open, and only if that half is empty.
+    # CALVIN's table says `slider_{door}` here, which contradicts its own lift branches (a block
+    # in `slider_right` is reachable only with the door `left`): we keep the physical reading.
+    not_in = {place: tuple(v for v in BLOCK_PLACES if v != f"slider_{place}")
+              for place, _ in _SLIDER_SIDES}
     table["place_in_slider"] = tuple(
-        _br({k: "grasped", "slider": door, "grasped": 1}, {k: f"slider_{door}", "grasped": 0})
+        _br({k: "grasped", "slider": door, "grasped": 1,
+             **dict.fromkeys([o for o in BLOCK_KEYS if o != k], not_in[place])},
+            {k: f"slider_{place}", "grasped": 0})
         for k in BLOCK_KEYS
-        for door in ("right", "left")
+        for place, door in _SLIDER_SIDES
     )
     table["place_in_drawer"] = tuple(
         _br({k: "grasped", "drawer": "open", "grasped": 1}, {k: "drawer", "grasped": 0})

@@ -17,16 +17,30 @@ from mowm.sim.robot import MAX_REL_ORN, MAX_REL_POS, wrap
 Actions = Generator[np.ndarray, None, bool]
 
 SAFE_Z = 0.27
+YAW_CENTER = 3 * math.pi / 4  # TCP yaw (gripper down) at which joint 7 sits mid-range (q7 = 0)
 SPEED = 0.6  # fraction of the maximal relative step (0.6 * 2 cm per control step)
 DOWN = (math.pi, 0.0)
 
 
-def closing_yaw(axis_angle: float, ref: float = math.pi / 2) -> float:
+def unwrap_yaw(yaw: float) -> float:
+    """The yaw in [YAW_CENTER - pi, YAW_CENTER + pi): joint 7's reachable yaws lie inside it, so
+    moving between two such yaws never crosses the joint limit."""
+    lo = YAW_CENTER - math.pi
+    return float((yaw - lo) % (2 * math.pi) + lo)
+
+
+def canonical_yaw(yaw: float) -> float:
+    """The gripper is symmetric under a half turn: the equivalent yaw nearest mid-range."""
+    lo = YAW_CENTER - math.pi / 2
+    return float((yaw - lo) % math.pi + lo)
+
+
+def closing_yaw(axis_angle: float, ref: float = YAW_CENTER) -> float:
     """TCP yaw whose finger-closing axis lies along ``axis_angle`` (mod pi), nearest ``ref``.
 
     The Panda's fingers close along the TCP frame's axis at angle ``yaw - pi/2``."""
     base = axis_angle + math.pi / 2
-    cands = [base + k * math.pi for k in range(-3, 4)]
+    cands = [base + k * math.pi for k in range(-4, 5)]
     return float(min(cands, key=lambda c: abs(c - ref)))
 
 
@@ -46,8 +60,8 @@ class Skills:
         n = np.abs(d).max()
         if n > speed:
             d = d * (speed / n)
-        goal = np.array([DOWN[0], DOWN[1], yaw])
-        o = wrap(goal - r.target_orn) / MAX_REL_ORN
+        o = np.array([wrap(DOWN[0] - r.target_orn[0]), wrap(DOWN[1] - r.target_orn[1]),
+                      yaw - unwrap_yaw(r.target_orn[2])]) / MAX_REL_ORN
         o = np.clip(o, -speed, speed)
         return np.concatenate([d, o, [float(grip)]])
 
@@ -55,12 +69,17 @@ class Skills:
         return self.robot.tcp_pose()[0]
 
     def yaw(self) -> float:
-        return float(self.robot.target_orn[2])
+        """The commanded TCP yaw, unwrapped (see :func:`unwrap_yaw`)."""
+        return unwrap_yaw(float(self.robot.target_orn[2]))
 
     def move(self, pos, yaw: float | None = None, grip: int | None = None, tol: float = 0.006,
-             max_steps: int = 120, speed: float = SPEED, settle: int = 25) -> Actions:
-        """Drive the TCP to ``pos`` (and ``yaw``); True once within ``tol`` of it."""
-        yaw = self.yaw() if yaw is None else yaw
+             max_steps: int = 120, speed: float = SPEED, settle: int = 25,
+             canonical: bool = True) -> Actions:
+        """Drive the TCP to ``pos`` (and ``yaw``); True once within ``tol`` of it.
+
+        ``yaw`` is taken modulo a half turn (the fingers are symmetric) unless ``canonical`` is
+        False, as when a held block must turn by a given angle."""
+        yaw = self.yaw() if yaw is None else (canonical_yaw(yaw) if canonical else unwrap_yaw(yaw))
         grip = self.robot.gripper_action if grip is None else grip
         pos = np.asarray(pos, dtype=float)
         for _ in range(max_steps):
@@ -93,12 +112,13 @@ class Skills:
         target = np.array([p[0], p[1], max(z, p[2])])
         return (yield from self.move(target, grip=grip, tol=0.02))
 
-    def travel(self, pos, yaw: float, grip: int | None = None, z: float = SAFE_Z) -> Actions:
+    def travel(self, pos, yaw: float, grip: int | None = None, z: float = SAFE_Z,
+               canonical: bool = True) -> Actions:
         """Up to the travel height, across, then down to ``pos``."""
         yield from self.lift_to_safe(grip, z)
         above = np.array([pos[0], pos[1], max(z, pos[2])])
-        yield from self.move(above, yaw, grip, tol=0.02, speed=SPEED)
-        return (yield from self.move(pos, yaw, grip, speed=0.4))
+        yield from self.move(above, yaw, grip, tol=0.02, speed=SPEED, canonical=canonical)
+        return (yield from self.move(pos, yaw, grip, speed=0.4, canonical=canonical))
 
     def open_gripper(self, steps: int = 10) -> Actions:
         return (yield from self.hold(steps, grip=1))
@@ -129,7 +149,7 @@ class Skills:
         return None
 
     # -- grasping --------------------------------------------------------------------------
-    def grasp_yaw(self, name: str, ref: float = math.pi / 2) -> float:
+    def grasp_yaw(self, name: str, ref: float = YAW_CENTER) -> float:
         """TCP yaw that closes the fingers across the block's narrow side (its local y)."""
         _, yaw = self.block_pose(name)
         size = self.block_size(name)
@@ -145,14 +165,16 @@ class Skills:
         h = self.block_size(name)[2]
         return float(max(p[2], p[2] - h / 2 + 0.014))
 
-    def pick(self, name: str, lift: float = 0.12, tries: int = 3, ref: float = math.pi / 2) -> Actions:
+    def pick(self, name: str, lift: float = 0.12, tries: int = 3, ref: float = YAW_CENTER,
+             canonical: bool = True) -> Actions:
         """Grasp ``name`` from above and lift it by ``lift``; re-grasps on failure."""
         for _ in range(tries):
             p, _ = self.block_pose(name)
             yaw = self.grasp_yaw(name, ref)
             yield from self.open_gripper(2)
-            yield from self.travel((p[0], p[1], p[2] + 0.08), yaw, grip=1)
-            yield from self.move((p[0], p[1], self.grasp_height(name)), yaw, grip=1, speed=0.3)
+            yield from self.travel((p[0], p[1], p[2] + 0.08), yaw, grip=1, canonical=canonical)
+            yield from self.move((p[0], p[1], self.grasp_height(name)), yaw, grip=1, speed=0.3,
+                                 canonical=canonical)
             yield from self.close_gripper()
             if not self.holding(name):
                 yield from self.open_gripper()

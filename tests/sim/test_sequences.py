@@ -69,20 +69,25 @@ def test_feasible_tasks_examples() -> None:
                        "lift_pink_block_table", "push_into_drawer", "turn_off_led"}
     held = state_after(BASE, ["lift_red_block_table"])[-1]
     assert held["red_block"] == "grasped" and held["grasped"] == 1
-    # holding a block only allows placing or stacking; stacking is ambiguous with
-    # two candidate blocks on the table ... here only blue is on the table
-    assert set(feasible_tasks(held)) == {"place_in_slider", "stack_block"}
+    # holding a block only allows placing or stacking (only blue is on the table); the open
+    # slider half is taken by pink, so placing there is not feasible
+    assert set(feasible_tasks(held)) == {"stack_block"}
+    assert set(feasible_tasks(dict(held, pink_block="slider_right"))) == {
+        "place_in_slider", "stack_block"}
     two_on_table = dict(held, pink_block="table")
     assert "stack_block" not in feasible_tasks(two_on_table)
 
 
-def test_slider_semantics_follow_calvin() -> None:
-    placed = state_after(BASE, ["lift_red_block_table", "place_in_slider"])[-1]
-    assert placed["red_block"] == "slider_right" and placed["grasped"] == 0
-    # a block on the right half is reachable only after moving the door left
-    assert "lift_red_block_slider" not in feasible_tasks(placed)
+def test_slider_semantics_are_physical() -> None:
+    start = dict(BASE, pink_block="slider_right")
+    placed = state_after(start, ["lift_red_block_table", "place_in_slider"])[-1]
+    # with the door on the right the block goes into the open left half ...
+    assert placed["red_block"] == "slider_left" and placed["grasped"] == 0
+    # ... where it can be lifted again, until the door slides left over it
+    assert "lift_red_block_slider" in feasible_tasks(placed)
     moved = state_after(placed, ["move_slider_left"])[-1]
-    assert "lift_red_block_slider" in feasible_tasks(moved)
+    assert "lift_red_block_slider" not in feasible_tasks(moved)
+    assert "lift_pink_block_slider" in feasible_tasks(moved)
 
 
 def test_push_into_drawer_and_stack_chain() -> None:

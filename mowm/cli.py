@@ -1,0 +1,58 @@
+"""``mowm <command> --params params.yaml [--params overlay.yaml] ...``: one subcommand per stage.
+
+Each stage module exposes ``register(subparsers)`` that adds its subcommand with a ``func``;
+the function receives the parsed arguments and the loaded :class:`~mowm.config.Params`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from mowm.config import ParamsError, load_params
+
+COMMAND_MODULES = (
+    "mowm.data.generate",
+    "mowm.sim.report",
+    "mowm.eval.rollout",
+    "mowm.bench",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mowm", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name != name:  # a missing dependency of an existing stage is a real error
+                raise
+            continue  # a stage that is not written yet
+        module.register(sub)
+    return parser
+
+
+def add_params_arg(p: argparse.ArgumentParser) -> None:
+    """The ``--params`` option every subcommand takes (repeatable, merged left to right)."""
+    p.add_argument("--params", action="append", default=None, metavar="YAML",
+                   help="params.yaml, then overlays (default: params.yaml)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        params = load_params(*(args.params or ["params.yaml"]))
+    except ParamsError as e:
+        print(f"mowm: error: {e}", file=sys.stderr)
+        return 2
+    try:
+        return int(args.func(args, params) or 0)
+    except (ValueError, FileNotFoundError, KeyError) as e:
+        print(f"mowm: error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Frozen encoders: the offline MiniLM sentence encoder (``mowm.encoders.text``)."""

@@ -1,0 +1,171 @@
+"""``mowm eval``: the CALVIN-protocol evaluator (long-horizon chains of five instructions).
+
+Chains come from the shared sequences file of the setting (:mod:`mowm.eval.chains`); worker
+processes ('spawn'), each with its own env and policy, roll them out (:mod:`mowm.eval.worker`);
+the parent appends each finished chain to ``<out>/results.jsonl`` so a killed evaluation resumes
+where it stopped (:mod:`mowm.eval.results`), then writes the ``<out>/results.json`` summary. The
+first ``videos`` chains are recorded to ``<out>/videos/chain_XXXX.mp4``. Stdout ends with::
+
+    sr1: 0.990 sr2: 0.970 sr3: 0.950 sr4: 0.930 sr5: 0.900
+    avg_len: 4.74
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from mowm.config import Params
+from mowm.eval.chains import SEQUENCES_DIR, Chain, get_chains
+from mowm.eval.policy import POLICIES
+from mowm.eval.results import ResultsLog, atomic_write_json, summarize, summary_lines
+from mowm.eval.worker import ChainRunner, WorkerSpec, init_worker, run_chain
+
+MP_CONTEXT = "spawn"
+
+
+def default_out(policy: str, scene: str) -> Path:
+    """``results/eval/<policy>_<scene>``."""
+    return Path("results") / "eval" / f"{policy}_{scene}"
+
+
+def _run_serial(spec: WorkerSpec, chains: Sequence[Chain], todo: Sequence[int]
+                ) -> Iterator[dict[str, Any]]:
+    runner = ChainRunner(spec)
+    try:
+        for i in todo:
+            yield runner.run(i, *chains[i])
+    finally:
+        runner.close()
+
+
+def _run_pool(spec: WorkerSpec, chains: Sequence[Chain], todo: Sequence[int], workers: int
+              ) -> Iterator[dict[str, Any]]:
+    """Chains evaluated by ``workers`` processes, yielded as they finish. After a failure the
+    pending chains are cancelled, the running ones still delivered, then the error re-raised."""
+    ctx = multiprocessing.get_context(MP_CONTEXT)
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker,
+                             initargs=(spec,))
+    error: BaseException | None = None
+    try:
+        futures = [ex.submit(run_chain, i, *chains[i]) for i in todo]
+        for fut in as_completed(futures):
+            try:
+                rec = fut.result()
+            except CancelledError:
+                continue
+            except BaseException as e:  # re-raised once the running chains are drained
+                if error is None:
+                    error = e
+                    for f in futures:
+                        f.cancel()
+                continue
+            yield rec
+    finally:
+        ex.shutdown(wait=error is None, cancel_futures=True)
+    if error is not None:
+        raise error
+
+
+def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None,
+             num_sequences: int | None = None, workers: int | None = None,
+             out: str | Path | None = None, sequences_dir: str | Path = SEQUENCES_DIR,
+             progress: bool = True) -> dict[str, Any]:
+    """Evaluate ``policy`` on the CALVIN chains of ``scene``; returns the summary it writes.
+
+    ``scene``, ``num_sequences`` and ``workers`` default to ``params.eval``; ``out`` to
+    :func:`default_out`. Chains already in ``<out>/results.jsonl`` are not run again.
+
+    Raises:
+        KeyError: unknown policy.
+        ValueError: ``<out>/results.jsonl`` belongs to a run with other settings.
+    """
+    ev = params.eval
+    scene = scene or ev.scene
+    num = ev.num_sequences if num_sequences is None else num_sequences
+    workers = max(1, ev.workers if workers is None else workers)
+    out = Path(out) if out is not None else default_out(policy, scene)
+    factory = POLICIES.get(policy)
+    seq_path, chains = get_chains(scene, num, ev.sequences_seed, ev.chain_length, sequences_dir)
+    header = {"policy": policy, "scene": scene, "sequences": str(seq_path),
+              "ep_len": ev.ep_len, "chain_length": ev.chain_length}
+    spec = WorkerSpec(params=params, policy=policy, policy_module=factory.__module__,
+                      scene=scene, ep_len=ev.ep_len, seed=ev.sequences_seed, videos=ev.videos,
+                      video_size=ev.video_size, video_dir=str(out / "videos"))
+    t0 = time.perf_counter()
+    with ResultsLog(out / "results.jsonl", header) as log:
+        todo = [i for i in range(len(chains)) if i not in log.chains]
+        bar = tqdm(total=len(chains), initial=len(chains) - len(todo), unit="chain",
+                   desc=f"eval {policy} {scene}", disable=not progress, file=sys.stderr)
+        n_workers = min(workers, len(todo))
+        records = (_run_serial(spec, chains, todo) if n_workers <= 1
+                   else _run_pool(spec, chains, todo, n_workers))
+        try:
+            for rec in records:
+                log.append(rec)
+                done = log.chains.values()
+                bar.update(1)
+                bar.set_postfix(avg_len=f"{sum(r['completed'] for r in done) / len(done):.2f}")
+        finally:
+            bar.close()
+        finished = [log.chains[i] for i in sorted(log.chains)]
+    summary = summarize(finished, ev.chain_length)
+    summary.update(policy=policy, scene=scene, ep_len=ev.ep_len, chain_length=ev.chain_length,
+                   sequences=str(seq_path), workers=workers, resumed=len(chains) - len(todo),
+                   elapsed_s=round(time.perf_counter() - t0, 2),
+                   chain_seconds=round(sum(r.get("seconds", 0.0) for r in finished), 2))
+    atomic_write_json(out / "results.json", summary)
+    return summary
+
+
+def report(summary: dict[str, Any], out: Path) -> list[str]:
+    """The stdout of ``mowm eval``: per-task counts, where results went, the two metric lines."""
+    lines = [f"{'task':<24} {'ok':>4} {'tried':>5} {'rate':>6}"]
+    for task, e in summary["per_task"].items():
+        lines.append(f"{task:<24} {e['successes']:>4} {e['attempts']:>5} {e['rate']:>6.2f}")
+    lines.append(f"{summary['num_sequences']} chains of {summary['policy']} on scene "
+                 f"{summary['scene']} in {summary['elapsed_s']:.1f}s -> {out / 'results.json'}")
+    return lines + summary_lines(summary, summary["chain_length"])
+
+
+def run(args: argparse.Namespace, params: Params) -> int:
+    """Entry point of ``mowm eval``."""
+    scene = args.scene or params.eval.scene
+    out = Path(args.out) if args.out else default_out(args.policy, scene)
+    try:
+        summary = evaluate(params, args.policy, scene=scene, num_sequences=args.num_sequences,
+                           workers=args.workers, out=out, progress=not args.no_progress)
+    except BrokenProcessPool as e:
+        print(f"mowm: error: an evaluation worker died ({e}); finished chains are saved in "
+              f"{out / 'results.jsonl'}, rerun to resume", file=sys.stderr)
+        return 1
+    print("\n".join(report(summary, out)))
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``mowm eval``."""
+    from mowm.cli import add_params_arg
+
+    p = subparsers.add_parser("eval", help="CALVIN-protocol evaluation of a policy",
+                              description=__doc__.splitlines()[0])
+    add_params_arg(p)
+    p.add_argument("--policy", default="expert", help=f"one of: {', '.join(POLICIES.names())}")
+    p.add_argument("--scene", default=None, help="scene A|B|C|D (default: eval.scene)")
+    p.add_argument("--num-sequences", type=int, default=None,
+                   help="chains to evaluate (default: eval.num_sequences)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes (default: eval.workers)")
+    p.add_argument("--out", default=None,
+                   help="output folder (default: results/eval/<policy>_<scene>)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
