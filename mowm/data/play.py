@@ -35,7 +35,7 @@ from mowm.sim.tasks import Tasks
 SCENE_IDS: dict[str, int] = {"A": 0, "B": 1, "C": 2, "D": 3}
 SPLIT_TAGS: dict[str, tuple[int, ...]] = {"training": (), "validation": (1,)}
 PUSH_DISTANCE = 0.135  # how far the expert pushes a block (mowm.sim.expert.Expert.push)
-PUSH_X_LIMIT = 0.35    # a push whose goal lies beyond this |x| runs into the desk's edge area
+PUSH_X_LIMIT = 0.40    # |x| of a push goal beyond this: the block would end at the desk's edge
 
 Sink = Callable[[int, dict[str, np.ndarray]], None]
 
@@ -90,7 +90,8 @@ def _block_name(task: str) -> str | None:
 
 def well_posed(env: PlayTableEnv, task: str) -> bool:
     """Geometric sanity check of a symbolically feasible task (the expert would be ill-posed
-    otherwise): no push whose goal would lie near the desk's edge (|x| beyond 0.35 m)."""
+    otherwise): no push whose goal would lie near the desk's edge (|x| beyond 0.40 m: a
+    block beyond |x| = 0.265 m is not pushed outwards)."""
     if task.startswith("push_") and not task.startswith("push_into"):
         name = _block_name(task)
         x = env.pb.getBasePositionAndOrientation(env.blocks[name])[0][0]

@@ -187,13 +187,12 @@ def table_urdf(lay: Layout) -> str:
             base.append(_vbox((0.04, 0.04, 0.6), (sx * (hx - 0.03), cy + sy * (hy - 0.03), -0.34),
                               dark))
     # slider cabinet walls: back wall, two side walls, low front lip, rails for the lid
-    cx, sy0, sw, sd = t.slider_x, t.slider_y, t.slider_width, 0.14
-    base.append(_box((sw + 0.04, 0.02, t.plank_z + 0.025), (cx, sy0 + sd / 2 + 0.01,
-                                                          (t.plank_z + 0.025) / 2), wood))
+    cx, sy0, sw, sd = t.slider_x, t.slider_y, t.slider_width, t.slider_depth
+    rim = t.plank_z + t.shelf_rim
+    base.append(_box((sw + 0.04, 0.02, rim), (cx, sy0 + sd / 2 + 0.01, rim / 2), wood))
     for s in (-1, 1):
         base.append(_box((0.02, sd, t.lid_z), (cx + s * (sw / 2 + 0.01), sy0, t.lid_z / 2), wood))
-    base.append(_box((sw, 0.02, t.plank_z + 0.025), (cx, sy0 - sd / 2 + 0.01, (t.plank_z + 0.025) / 2),
-                     wood))
+    base.append(_box((sw, 0.02, rim), (cx, sy0 - sd / 2 - 0.01, rim / 2), wood))
     # drawer housing under the desk top: side walls, back, floor guides
     dx, dw = t.drawer_x, t.drawer_width
     for s in (-1, 1):
@@ -214,7 +213,7 @@ def table_urdf(lay: Layout) -> str:
     # sliding lid (covers half the shelf), handle knob on top
     lid_w = sw / 2
     lid = _box((lid_w, sd, 0.012), (0, 0, 0), lay.lid_rgba_str) + _box(
-        (0.025, 0.03, 0.045), (0, -sd / 2 + 0.04, 0.028), dark)
+        (0.025, 0.03, 0.045), (0, lay.knob_y - sy0, 0.028), dark)
     links.append(_link("slide_link", lid, mass=0.3))
     joints.append(_joint("base__slide", "prismatic", "base_link", "slide_link",
                          (cx + sw / 4, sy0, t.lid_z), axis="-1 0 0", lo=0.0, hi=t.slider_range))

@@ -48,34 +48,38 @@ class Expert(Skills):
 
     def push_to(self, name: str, goal, tol: float = 0.01, max_steps: int = 260,
                 stop: Callable[[], bool] | None = None) -> Actions:
-        """Closed-loop point pushing of a block towards ``goal`` (x, y) on the desk."""
+        """Closed-loop point pushing of a block towards ``goal`` (x, y) on the desk: the closed
+        fingers stand behind the block on the line through its centre and drive at the centre;
+        when the block turns or slides off the line, the pusher re-approaches."""
         goal = np.asarray(goal, dtype=float)
-        radius = 0.5 * float(np.hypot(*self.block_size(name)[:2])) + 0.004
+        half = self.block_size(name)[:2] / 2
         z = 0.018
         steps = 0
         engaged = False
         while steps < max_steps:
-            b = self.block_pose(name)[0]
+            b, byaw = self.block_pose(name)
             g = goal - b[:2]
             dist = float(np.linalg.norm(g))
             if dist < tol or (stop is not None and stop()):
                 break
             d = g / dist
-            behind = b[:2] - d * (radius + 0.012)
+            rel = math.atan2(d[1], d[0]) - byaw
+            extent = half[0] * abs(math.cos(rel)) + half[1] * abs(math.sin(rel))
+            behind = b[:2] - d * (extent + 0.016)
             yaw = closing_yaw(math.atan2(d[1], d[0]) + math.pi / 2)
             tcp = self.tcp()
             off = tcp[:2] - behind
+            along = float(np.dot(off, d))
             lateral = abs(off[0] * -d[1] + off[1] * d[0])
-            if not engaged or lateral > 0.015 or np.dot(off, d) > 0.02 or np.dot(off, d) < -0.04:
+            if not engaged or lateral > 0.012 or along > 0.015 or along < -0.03:
                 yield from self.lift_to_safe(grip=-1, z=max(tcp[2], 0.07))
                 yield from self.move((*behind - d * 0.02, 0.07), yaw, grip=-1, tol=0.01, speed=0.5)
-                yield from self.move((*behind - d * 0.02, z), yaw, grip=-1, tol=0.01, speed=0.35)
+                yield from self.move((*behind - d * 0.01, z), yaw, grip=-1, tol=0.01, speed=0.35)
                 engaged = True
                 steps += 1
                 continue
             step = min(0.35, dist / 0.02 + 0.05)
-            aim = np.array([*(behind + d * 0.02), z])
-            yield self.action_towards(aim, yaw, -1, speed=step)
+            yield self.action_towards(np.array([*(b[:2] + d * 0.01), z]), yaw, -1, speed=step)
             steps += 1
         yield from self.lift_to_safe(grip=-1, z=0.08)
         return True
@@ -141,7 +145,7 @@ class Expert(Skills):
             s0 = self._door("base__slide")
             goal = lay.slider_range - 0.012 if direction == "left" else 0.012
             sign = -1 if direction == "left" else 1  # lid moves -x when the state grows
-            knob = np.array([lay.lid_x(s0), lay.slider_y - 0.07 + 0.04, lay.lid_z + 0.03])
+            knob = np.array([lay.lid_x(s0), lay.knob_y, lay.lid_z + 0.03])
             start = knob - np.array([sign * 0.034, 0, 0])
             end_x = lay.lid_x(goal) - sign * 0.028
             yield from self.push_line(start, (end_x, start[1], start[2]), math.pi)

@@ -32,6 +32,8 @@ class Layout:
     desk_size: tuple[float, float] = (1.0, 0.5)
     slider_y: float = 0.63
     slider_width: float = 0.44
+    slider_depth: float = 0.16
+    shelf_rim: float = 0.012
     slider_range: float = 0.22
     plank_z: float = 0.05
     lid_z: float = 0.19
@@ -49,6 +51,11 @@ class Layout:
         """Centre (x, y) of the shelf compartment ``left`` or ``right``."""
         off = self.slider_width / 4
         return (self.slider_x - off if side == "left" else self.slider_x + off, self.slider_y)
+
+    @property
+    def knob_y(self) -> float:
+        """y of the lid's handle knob (near the front of the shelf)."""
+        return self.slider_y - self.slider_depth / 2 + 0.04
 
     def lid_x(self, state: float) -> float:
         """x of the lid centre for a slider joint state (the joint moves the lid towards -x)."""

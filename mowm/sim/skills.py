@@ -161,9 +161,11 @@ class Skills:
         return closing_yaw(axis, ref)
 
     def grasp_height(self, name: str) -> float:
+        """TCP height of a grasp: the block's middle, fingertips clear of a shelf's rim."""
         p, _ = self.block_pose(name)
         h = self.block_size(name)[2]
-        return float(max(p[2], p[2] - h / 2 + 0.014))
+        bottom = p[2] - h / 2
+        return float(max(p[2], bottom + 0.014, bottom + self.env.layout.shelf_rim + 0.014))
 
     def pick(self, name: str, lift: float = 0.12, tries: int = 3, ref: float = YAW_CENTER,
              canonical: bool = True) -> Actions:

@@ -191,3 +191,16 @@ def test_resume_after_a_killed_evaluation(tmp_path: Path) -> None:
     summary = json.loads((tmp_path / "out" / "results.json").read_text())
     assert summary["resumed"] == len(first) and summary["num_sequences"] == 5
     assert (tmp_path / "results" / "sequences" / "D_n5_seed0_len2.json").is_file()
+
+
+def test_results_do_not_depend_on_workers(tmp_path: Path) -> None:
+    kw = {"num_sequences": 3, "sequences_dir": tmp_path / "seqs", "progress": False}
+    evaluate(_params(ep_len=30), workers=2, out=tmp_path / "pool", **kw)
+    evaluate(_params(ep_len=30), workers=1, out=tmp_path / "serial", **kw)
+
+    def outcome(name: str) -> dict:
+        recs = _chain_lines(tmp_path / name / "results.jsonl")
+        return {r["index"]: (r["tasks"], r["successes"], r["steps"]) for r in recs}
+
+    assert outcome("pool") == outcome("serial")
+    assert len(outcome("pool")) == 3
