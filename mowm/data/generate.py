@@ -222,7 +222,8 @@ def _run_jobs(todo: list[tuple[int, Job]], cfg: EpisodeConfig, staging: Path, wo
     progress = {i: 0 for i, _ in todo}
 
     def update(i: int, n: int) -> None:
-        progress[i] += n
+        if i in progress:  # a late message of a finished job only moves the bar
+            progress[i] += n
         bar.update(n)
 
     def retotal() -> None:

@@ -17,8 +17,10 @@ the final observation and a "hold still" action, so every end frame exists.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -71,14 +73,26 @@ class EpisodeConfig:
     robot_visual: str = "collision"
 
     def fingerprint(self) -> dict[str, Any]:
-        """A JSON-able dict; a staged job is reused only when its fingerprint matches."""
-        return asdict(self)
+        """A JSON-able dict; a staged job is reused only when its fingerprint matches (the
+        options and the source of the simulator, the expert and this module)."""
+        return {**asdict(self), "code": code_version()}
 
     def env_config(self, render: bool = True) -> EnvConfig:
         """The env options of the recorded episodes."""
         return EnvConfig(image_size=self.image_size, gripper_camera=self.gripper_camera,
                          gripper_image_size=self.gripper_image_size,
                          robot_visual=self.robot_visual, render=render)
+
+
+@cache
+def code_version() -> str:
+    """Digest of the sources that determine an episode (``mowm/sim/*.py``, this module)."""
+    here = Path(__file__).resolve()
+    files = sorted((here.parent.parent / "sim").glob("*.py")) + [here]
+    digest = hashlib.sha256()
+    for f in files:
+        digest.update(f.name.encode() + b"\0" + f.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def _block_name(task: str) -> str | None:

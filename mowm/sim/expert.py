@@ -92,7 +92,9 @@ class Expert(Skills):
         return (self.block_pose(name)[0][0] - start[0]) * sign > 0.1
 
     def lift(self, name: str) -> Actions:
-        return (yield from self.pick(name, lift=0.12))
+        # in the drawer the hand must lie along x (the desk's edge is just behind the block)
+        in_drawer = self._contact_link(name, "drawer_link")
+        return (yield from self.pick(name, lift=0.12, axis=0.0 if in_drawer else None))
 
     def place_held(self, target_xy, surface_z: float, block_yaw: float | None) -> Actions:
         """Put the held block down with its bottom just above ``surface_z``."""
@@ -143,7 +145,7 @@ class Expert(Skills):
         lay = self.env.layout
         for _ in range(3):
             s0 = self._door("base__slide")
-            goal = lay.slider_range - 0.012 if direction == "left" else 0.012
+            goal = lay.slider_range - 0.005 if direction == "left" else 0.005
             sign = -1 if direction == "left" else 1  # lid moves -x when the state grows
             knob = np.array([lay.lid_x(s0), lay.knob_y, lay.lid_z + 0.03])
             start = knob - np.array([sign * 0.034, 0, 0])
@@ -161,7 +163,8 @@ class Expert(Skills):
             h = np.array(lay.drawer_handle(s0))
             if direction == "open":
                 start = h + np.array([0, 0.033, -0.002])
-                end = np.array(lay.drawer_handle(0.18)) + np.array([0, 0.033, -0.002])
+                goal = min(lay.drawer_range - 0.01, max(0.18, s0 + 0.15))
+                end = np.array(lay.drawer_handle(goal)) + np.array([0, 0.033, -0.002])
             else:
                 start = h + np.array([0, -0.03, 0.0])
                 end = np.array(lay.drawer_handle(0.0)) + np.array([0, -0.016, 0.0])
@@ -280,6 +283,9 @@ class Expert(Skills):
     def _contact_bodies(self, name: str) -> set[tuple[int, int]]:
         uid = self.env.blocks[name]
         return {(c[2], c[4]) for c in self.pb.getContactPoints(bodyA=uid)}
+
+    def _contact_link(self, name: str, link: str) -> bool:
+        return (self.env.table, self.env.links[link]) in self._contact_bodies(name)
 
     def _on_block(self, name: str) -> bool:
         uids = {u for n, u in self.env.blocks.items() if n != name}

@@ -34,11 +34,11 @@ class Layout:
     slider_width: float = 0.44
     slider_depth: float = 0.16
     shelf_rim: float = 0.012
-    slider_range: float = 0.22
+    slider_range: float = 0.30
     plank_z: float = 0.05
     lid_z: float = 0.19
     drawer_width: float = 0.22
-    drawer_range: float = 0.20
+    drawer_range: float = 0.24
     switch_range: float = 0.08
     lid_rgba: tuple[float, float, float, float] = (0.45, 0.3, 0.18, 1.0)
     block_region: tuple[float, float, float, float] = (-0.27, 0.27, 0.30, 0.43)
@@ -81,7 +81,7 @@ SCENES: dict[str, Layout] = {
                 button_x=0.26, button_y=0.63, switch_x=0.20, switch_y=0.52,
                 light_x=0.42, light_y=0.64),
     "D": Layout("D", (0.82, 0.8, 0.74, 1.0), "noise", slider_x=0.12, drawer_x=0.26,
-                button_x=-0.22, button_y=0.62, switch_x=-0.38, switch_y=0.53,
+                button_x=-0.26, button_y=0.62, switch_x=-0.40, switch_y=0.53,
                 light_x=-0.42, light_y=0.66),
 }
 

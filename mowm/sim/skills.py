@@ -17,6 +17,7 @@ from mowm.sim.robot import MAX_REL_ORN, MAX_REL_POS, wrap
 Actions = Generator[np.ndarray, None, bool]
 
 SAFE_Z = 0.27
+MAX_GRASP = 0.064  # widest block side the open fingers (72 mm apart) take with margin
 YAW_CENTER = 3 * math.pi / 4  # TCP yaw (gripper down) at which joint 7 sits mid-range (q7 = 0)
 SPEED = 0.6  # fraction of the maximal relative step (0.6 * 2 cm per control step)
 DOWN = (math.pi, 0.0)
@@ -149,30 +150,42 @@ class Skills:
         return None
 
     # -- grasping --------------------------------------------------------------------------
-    def grasp_yaw(self, name: str, ref: float = YAW_CENTER) -> float:
-        """TCP yaw that closes the fingers across the block's narrow side (its local y)."""
-        _, yaw = self.block_pose(name)
+    def block_axes(self, name: str) -> tuple[list[tuple[float, float]], float]:
+        """The block's two most horizontal box axes as (angle in the xy-plane, side length),
+        and its height along the most vertical axis (also right for a block on its side)."""
+        _, q = self.pb.getBasePositionAndOrientation(self.env.blocks[name])
+        rot = np.array(self.pb.getMatrixFromQuaternion(q)).reshape(3, 3)
         size = self.block_size(name)
-        axis = yaw + math.pi / 2 if size[0] >= size[1] else yaw
-        if abs(size[0] - size[1]) < 1e-6:  # a cube: either side, pick the nearer yaw
-            a = closing_yaw(yaw, ref)
-            b = closing_yaw(yaw + math.pi / 2, ref)
-            return a if abs(a - ref) <= abs(b - ref) else b
-        return closing_yaw(axis, ref)
+        up = int(np.argmax(np.abs(rot[2])))
+        axes = [(math.atan2(rot[1, i], rot[0, i]), float(size[i])) for i in range(3) if i != up]
+        return axes, float(size[up])
+
+    def grasp_yaw(self, name: str, ref: float = YAW_CENTER, axis: float | None = None) -> float:
+        """TCP yaw that closes the fingers across a side of the block that fits between them:
+        the narrow side, or, when ``axis`` (a preferred closing direction) is given, the
+        fitting side closest to it. Among the equivalent yaws, the one nearest ``ref``."""
+        axes, _ = self.block_axes(name)
+        axes.sort(key=lambda a: a[1])
+        sides = [a for a, length in axes if length <= MAX_GRASP] or [axes[0][0]]
+        if axis is not None:
+            def dist(a: float) -> float:
+                return abs((a - axis + math.pi / 2) % math.pi - math.pi / 2)
+            return closing_yaw(min(sides, key=dist), ref)
+        return closing_yaw(sides[0], ref)
 
     def grasp_height(self, name: str) -> float:
         """TCP height of a grasp: the block's middle, fingertips clear of a shelf's rim."""
         p, _ = self.block_pose(name)
-        h = self.block_size(name)[2]
+        _, h = self.block_axes(name)
         bottom = p[2] - h / 2
         return float(max(p[2], bottom + 0.014, bottom + self.env.layout.shelf_rim + 0.014))
 
     def pick(self, name: str, lift: float = 0.12, tries: int = 3, ref: float = YAW_CENTER,
-             canonical: bool = True) -> Actions:
+             canonical: bool = True, axis: float | None = None) -> Actions:
         """Grasp ``name`` from above and lift it by ``lift``; re-grasps on failure."""
         for _ in range(tries):
             p, _ = self.block_pose(name)
-            yaw = self.grasp_yaw(name, ref)
+            yaw = self.grasp_yaw(name, ref, axis)
             yield from self.open_gripper(2)
             yield from self.travel((p[0], p[1], p[2] + 0.08), yaw, grip=1, canonical=canonical)
             yield from self.move((p[0], p[1], self.grasp_height(name)), yaw, grip=1, speed=0.3,

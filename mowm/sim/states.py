@@ -16,7 +16,7 @@ import numpy as np
 from mowm.sim.assets import BLOCKS
 from mowm.sim.scenes import Layout
 
-SLIDER_STATE = {"right": 0.0, "left": None}  # left: the layout's range
+SLIDER_LEFT_MARGIN = 0.03  # "left" stops short of the end, so moving right by 0.15 stays possible
 DRAWER_OPEN = 0.18
 SWITCH_ON = 0.075
 
@@ -34,7 +34,7 @@ def _table_spots(lay: Layout, n: int, rng: np.random.Generator, min_dist: float 
 def scene_obs_for_state(state: Mapping[str, Any], lay: Layout,
                         rng: np.random.Generator) -> np.ndarray:
     """A ``scene_obs`` realising a symbolic (initial) state in scene ``lay``."""
-    slider = lay.slider_range if state["slider"] == "left" else 0.0
+    slider = lay.slider_range - SLIDER_LEFT_MARGIN if state["slider"] == "left" else 0.0
     drawer = DRAWER_OPEN if state["drawer"] == "open" else 0.0
     switch = SWITCH_ON if int(state["lightbulb"]) else 0.0
     out = [slider, drawer, 0.0, switch, float(state["lightbulb"]), float(state["led"])]
