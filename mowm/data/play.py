@@ -20,7 +20,6 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -75,7 +74,7 @@ class EpisodeConfig:
     def fingerprint(self) -> dict[str, Any]:
         """A JSON-able dict; a staged job is reused only when its fingerprint matches (the
         options and the source of the simulator, the expert and this module)."""
-        return {**asdict(self), "code": code_version()}
+        return {**asdict(self), "code": CODE_VERSION}
 
     def env_config(self, render: bool = True) -> EnvConfig:
         """The env options of the recorded episodes."""
@@ -84,8 +83,7 @@ class EpisodeConfig:
                          robot_visual=self.robot_visual, render=render)
 
 
-@cache
-def code_version() -> str:
+def _code_version() -> str:
     """Digest of the sources that determine an episode (``mowm/sim/*.py``, this module)."""
     here = Path(__file__).resolve()
     files = sorted((here.parent.parent / "sim").glob("*.py")) + [here]
@@ -93,6 +91,10 @@ def code_version() -> str:
     for f in files:
         digest.update(f.name.encode() + b"\0" + f.read_bytes())
     return digest.hexdigest()[:16]
+
+
+CODE_VERSION = _code_version()
+"""The sources' digest when this process imported them (part of a job's fingerprint)."""
 
 
 def _block_name(task: str) -> str | None:
@@ -115,13 +117,12 @@ def well_posed(env: PlayTableEnv, task: str) -> bool:
 
 
 def choose_options(env: PlayTableEnv, state: dict[str, Any]) -> list[str]:
-    """Feasible, well-posed tasks of ``state`` that do not lead into a symbolic dead end (e.g.
-    lifting a block while the open slider half is taken and the drawer is closed)."""
-    out = []
-    for task in feasible_tasks(state):
-        if well_posed(env, task) and feasible_tasks(next_states(state, task)[0]):
-            out.append(task)
-    return out
+    """Feasible, well-posed tasks of ``state``, preferring those that do not lead into a
+    symbolic dead end (e.g. lifting a block while the open slider half is taken and the
+    drawer is closed)."""
+    posed = [t for t in feasible_tasks(state) if well_posed(env, t)]
+    alive = [t for t in posed if feasible_tasks(next_states(state, t)[0])]
+    return alive or posed
 
 
 def free_spot(env: PlayTableEnv, exclude: str) -> tuple[float, float]:

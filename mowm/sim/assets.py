@@ -99,7 +99,7 @@ class BlockSpec:
 
 BLOCKS: tuple[BlockSpec, ...] = (
     BlockSpec("block_red", (0.045, 0.045, 0.045), (0.85, 0.12, 0.12, 1.0)),
-    BlockSpec("block_blue", (0.075, 0.036, 0.036), (0.15, 0.3, 0.9, 1.0)),
+    BlockSpec("block_blue", (0.062, 0.032, 0.032), (0.15, 0.3, 0.9, 1.0)),
     BlockSpec("block_pink", (0.06, 0.042, 0.032), (0.95, 0.45, 0.75, 1.0)),
 )
 

@@ -47,7 +47,7 @@ class Expert(Skills):
         return False
 
     def push_to(self, name: str, goal, tol: float = 0.01, max_steps: int = 260,
-                stop: Callable[[], bool] | None = None) -> Actions:
+                stop: Callable[[], bool] | None = None, speed: float = 0.35) -> Actions:
         """Closed-loop point pushing of a block towards ``goal`` (x, y) on the desk: the closed
         fingers stand behind the block on the line through its centre and drive at the centre;
         when the block turns or slides off the line, the pusher re-approaches."""
@@ -78,7 +78,7 @@ class Expert(Skills):
                 engaged = True
                 steps += 1
                 continue
-            step = min(0.35, dist / 0.02 + 0.05)
+            step = min(speed, dist / 0.02 + 0.05)
             yield self.action_towards(np.array([*(b[:2] + d * 0.01), z]), yaw, -1, speed=step)
             steps += 1
         yield from self.lift_to_safe(grip=-1, z=0.08)
@@ -92,19 +92,27 @@ class Expert(Skills):
         return (self.block_pose(name)[0][0] - start[0]) * sign > 0.1
 
     def lift(self, name: str) -> Actions:
-        # in the drawer the hand must lie along x (the desk's edge is just behind the block)
-        in_drawer = self._contact_link(name, "drawer_link")
-        return (yield from self.pick(name, lift=0.12, axis=0.0 if in_drawer else None))
+        # in the drawer the hand lies along x (the desk's edge is just behind the block), unless
+        # the block sits by a side wall, where the fingers would hit the wall
+        axis = None
+        if self._contact_link(name, "plank_link"):  # in the shelf: the hand along y (lid)
+            axis = math.pi / 2
+        elif self._contact_link(name, "drawer_link"):
+            off = abs(self.block_pose(name)[0][0] - self.env.layout.drawer_x)
+            axis = 0.0 if off < 0.04 else math.pi / 2
+        return (yield from self.pick(name, lift=0.12, axis=axis))
 
-    def place_held(self, target_xy, surface_z: float, block_yaw: float | None) -> Actions:
-        """Put the held block down with its bottom just above ``surface_z``."""
+    def place_held(self, target_xy, surface_z: float, block_yaw: float | None = None,
+                   hand_yaw: float | None = None) -> Actions:
+        """Put the held block down with its bottom just above ``surface_z``, turned so that its
+        yaw is ``block_yaw`` (mod a half turn), or with the hand at ``hand_yaw``."""
         name = self.held_block()
         if name is None:
             return False
         p, yaw = self.block_pose(name)
         dz = self.tcp()[2] - p[2]
-        h = self.block_size(name)[2]
-        tyaw = self.yaw()
+        _, h = self.block_axes(name)
+        tyaw = self.yaw() if hand_yaw is None else hand_yaw
         if block_yaw is not None:
             diff = wrap(block_yaw - yaw)
             diff = (diff + math.pi / 2) % math.pi - math.pi / 2
@@ -207,22 +215,31 @@ class Expert(Skills):
     def place_in_slider(self) -> Actions:
         lay = self.env.layout
         side = "left" if self._door("base__slide") < lay.slider_range / 2 else "right"
-        return (yield from self.place_held(lay.slider_compartment(side), lay.plank_z, 0.0))
+        # the hand along y, clear of the lid over the other half
+        return (yield from self.place_held(lay.slider_compartment(side), lay.plank_z,
+                                           hand_yaw=closing_yaw(math.pi / 2)))
 
     def place_in_drawer(self) -> Actions:
         lay = self.env.layout
         s = self._door("base__drawer")
+        # the hand along x, clear of the desk's edge behind the drawer's open part
         return (yield from self.place_held((lay.drawer_x, lay.desk_front - s + 0.07),
-                                           lay.drawer_centre(s)[2], math.pi / 2))
+                                           lay.drawer_centre(s)[2], hand_yaw=closing_yaw(0.0)))
 
     def push_into_drawer(self) -> Actions:
+        """Slide a desk block in front of the open drawer, then push it off the desk's edge."""
         lay = self.env.layout
         name = next((n for n in self.env.blocks if self._on_table(n)), None)
         if name is None:
             return False
         b = self.block_pose(name)[0]
-        gx = float(np.clip(b[0], lay.drawer_x - 0.05, lay.drawer_x + 0.05))
-        yield from self.push_to(name, (gx, lay.desk_front - 0.06),
+        if abs(b[0] - lay.drawer_x) > 0.02:
+            y = float(np.clip(b[1], lay.block_region[2], lay.block_region[3]))
+            yield from self.push_to(name, (lay.drawer_x, y), tol=0.012,
+                                    stop=lambda: abs(self.block_pose(name)[0][0] - lay.drawer_x)
+                                    < 0.015)
+        b = self.block_pose(name)[0]
+        yield from self.push_to(name, (lay.drawer_x, lay.desk_front - 0.1), speed=0.5,
                                 stop=lambda: self.block_pose(name)[0][2] < -0.03)
         return True
 

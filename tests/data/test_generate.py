@@ -18,8 +18,15 @@ import pytest
 
 import mowm.data.generate as gen
 from mowm.config import Params, load_params
-from mowm.data.calvin import DatasetError, is_complete, open_split
-from mowm.data.play import EpisodeConfig, Job, clean_action, lang_windows, run_episode
+from mowm.data.calvin import CalvinSplit, DatasetError, is_complete, open_split
+from mowm.data.play import (
+    EpisodeConfig,
+    Job,
+    clean_action,
+    lang_windows,
+    record_job,
+    run_episode,
+)
 from mowm.sim.language import EVAL_ANNOTATIONS, TRAIN_ANNOTATIONS
 
 REPO = Path(__file__).resolve().parents[2]
@@ -157,6 +164,16 @@ def spy_jobs(monkeypatch: pytest.MonkeyPatch) -> list[str]:
 
     monkeypatch.setattr(gen, "run_job", spy)
     return ran
+
+
+def test_gripper_camera_frames(tmp_path: Path) -> None:
+    cfg = EpisodeConfig(seed=0, tasks_per_episode=1, image_size=24, gripper_camera=True,
+                        gripper_image_size=16)
+    rec = record_job(Job("training", "C", 0), cfg, tmp_path / "job")
+    sp = CalvinSplit(tmp_path / "job")
+    first, last = sp.frame(0), sp.frame(rec["length"] - 1)
+    assert first["rgb_static"].shape == (24, 24, 3)
+    assert last["rgb_gripper"].shape == (16, 16, 3)
 
 
 def test_resume_redoes_only_unfinished_jobs(ref: tuple[Path, dict[str, Any]], tmp_path: Path,
