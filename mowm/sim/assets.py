@@ -181,7 +181,15 @@ def table_urdf(lay: Layout) -> str:
     t = lay
     hx, hy = t.desk_size[0] / 2, t.desk_size[1] / 2
     cy = t.desk_front + hy
-    base = [_box((t.desk_size[0], t.desk_size[1], 0.04), (0, cy, -0.02), wood)]
+    # desk top, with a notch in front of the drawer so the hand can reach into the open drawer
+    nx0, nx1 = t.drawer_x - t.drawer_width / 2 - 0.03, t.drawer_x + t.drawer_width / 2 + 0.03
+    back = t.desk_front + t.notch_depth
+    base = [
+        _box((nx0 + hx, t.desk_size[1], 0.04), ((nx0 - hx) / 2, cy, -0.02), wood),
+        _box((hx - nx1, t.desk_size[1], 0.04), ((nx1 + hx) / 2, cy, -0.02), wood),
+        _box((nx1 - nx0, t.desk_size[1] - t.notch_depth, 0.04),
+             ((nx0 + nx1) / 2, (back + t.desk_front + t.desk_size[1]) / 2, -0.02), wood),
+    ]
     for sx in (-1, 1):  # legs (visual only: nothing collides with them)
         for sy in (-1, 1):
             base.append(_vbox((0.04, 0.04, 0.6), (sx * (hx - 0.03), cy + sy * (hy - 0.03), -0.34),

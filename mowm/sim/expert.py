@@ -94,6 +94,7 @@ class Expert(Skills):
     def lift(self, name: str) -> Actions:
         # in the drawer the hand lies along x (the desk's edge is just behind the block), unless
         # the block sits by a side wall, where the fingers would hit the wall
+        yield from self.wait_still(name)
         axis = None
         if self._contact_link(name, "plank_link"):  # in the shelf: the hand along y (lid)
             axis = math.pi / 2
@@ -235,11 +236,11 @@ class Expert(Skills):
         b = self.block_pose(name)[0]
         if abs(b[0] - lay.drawer_x) > 0.02:
             y = float(np.clip(b[1], lay.block_region[2], lay.block_region[3]))
-            yield from self.push_to(name, (lay.drawer_x, y), tol=0.012,
+            yield from self.push_to(name, (lay.drawer_x, y), tol=0.012, speed=0.55,
                                     stop=lambda: abs(self.block_pose(name)[0][0] - lay.drawer_x)
                                     < 0.015)
         b = self.block_pose(name)[0]
-        yield from self.push_to(name, (lay.drawer_x, lay.desk_front - 0.1), speed=0.5,
+        yield from self.push_to(name, (lay.drawer_x, lay.desk_front - 0.1), speed=0.4,
                                 stop=lambda: self.block_pose(name)[0][2] < -0.03)
         return True
 

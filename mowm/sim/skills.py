@@ -20,6 +20,7 @@ SAFE_Z = 0.27
 MAX_GRASP = 0.064  # widest block side the open fingers (72 mm apart) take with margin
 YAW_CENTER = 3 * math.pi / 4  # TCP yaw (gripper down) at which joint 7 sits mid-range (q7 = 0)
 SPEED = 0.6  # fraction of the maximal relative step (0.6 * 2 cm per control step)
+TURN_SPEED = 0.8  # fraction of the maximal relative turn (0.8 * 0.05 rad per control step)
 DOWN = (math.pi, 0.0)
 
 
@@ -63,7 +64,7 @@ class Skills:
             d = d * (speed / n)
         o = np.array([wrap(DOWN[0] - r.target_orn[0]), wrap(DOWN[1] - r.target_orn[1]),
                       yaw - unwrap_yaw(r.target_orn[2])]) / MAX_REL_ORN
-        o = np.clip(o, -speed, speed)
+        o = np.clip(o, -TURN_SPEED, TURN_SPEED)
         return np.concatenate([d, o, [float(grip)]])
 
     def tcp(self) -> np.ndarray:
@@ -184,10 +185,15 @@ class Skills:
              canonical: bool = True, axis: float | None = None) -> Actions:
         """Grasp ``name`` from above and lift it by ``lift``; re-grasps on failure."""
         for _ in range(tries):
+            yield from self.wait_still(name)
             p, _ = self.block_pose(name)
             yaw = self.grasp_yaw(name, ref, axis)
             yield from self.open_gripper(2)
             yield from self.travel((p[0], p[1], p[2] + 0.08), yaw, grip=1, canonical=canonical)
+            p, _ = self.block_pose(name)  # it may have moved meanwhile: aim again
+            yaw = self.grasp_yaw(name, ref, axis)
+            yield from self.move((p[0], p[1], p[2] + 0.08), yaw, grip=1, tol=0.01,
+                                 canonical=canonical)
             yield from self.move((p[0], p[1], self.grasp_height(name)), yaw, grip=1, speed=0.3,
                                  canonical=canonical)
             yield from self.close_gripper()
@@ -202,6 +208,15 @@ class Skills:
                 return True
             yield from self.open_gripper()
             yield from self.lift_to_safe(grip=1)
+        return False
+
+    def wait_still(self, name: str, max_steps: int = 30) -> Actions:
+        """Hold the pose until the block has come to rest (e.g. after a fall)."""
+        for _ in range(max_steps):
+            v, w = self.pb.getBaseVelocity(self.env.blocks[name])
+            if np.linalg.norm(v) < 0.01 and np.linalg.norm(w) < 0.1:
+                return True
+            yield self.action_towards(self.robot.target_pos, self.yaw(), self.robot.gripper_action)
         return False
 
     def release_at(self, pos, yaw: float) -> Actions:

@@ -1,0 +1,67 @@
+"""``mowm bench <name> --params params.yaml [--quick] [--json PATH]``: measured throughput.
+
+Each module of :data:`BENCH_MODULES` registers its benchmarks with
+:func:`mowm.bench.core.benchmark` when imported (``sim``: the play table; later ``latent``,
+``pixel``, ``policy``); a module that is not written yet is skipped. Every benchmark gets the
+options ``--params``, ``--quick`` (fewer, shorter repetitions) and ``--json PATH``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from mowm.bench.core import BENCHMARKS, Benchmark, Figure, benchmark, render_table, write_json
+from mowm.config import Params
+
+BENCH_MODULES: tuple[str, ...] = (
+    "mowm.bench.sim",
+    "mowm.bench.latent",
+    "mowm.bench.pixel",
+    "mowm.bench.policy",
+)
+
+
+def load_benchmarks() -> list[str]:
+    """Import the benchmark modules that exist; returns the registered names."""
+    for name in BENCH_MODULES:
+        try:
+            importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name != name:  # a missing dependency of an existing module is a real error
+                raise
+    return BENCHMARKS.names()
+
+
+def run(args: argparse.Namespace, params: Params) -> int:
+    """Run the chosen benchmark, print its table and optionally write the JSON."""
+    bench = BENCHMARKS.get(args.bench_name)
+    figures = bench.measure(args, params)
+    mode = "quick" if args.quick else "full"
+    print(render_table(figures, f"mowm bench {bench.name} ({mode}, profile "
+                                f"{params.base.profile})"))
+    if args.json:
+        path = write_json(args.json, bench.name, figures, params, {"quick": bool(args.quick)})
+        print(f"\nwrote {path}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``mowm bench`` with one sub-subcommand per registered benchmark."""
+    from mowm.cli import add_params_arg
+
+    p = subparsers.add_parser("bench", help="measured throughput: `mowm bench sim` ...")
+    sub = p.add_subparsers(dest="bench_name", required=True)
+    for name in load_benchmarks():
+        bench = BENCHMARKS.get(name)
+        b = sub.add_parser(name, help=bench.help, description=bench.help)
+        add_params_arg(b)
+        b.add_argument("--quick", action="store_true", help="fewer, shorter repetitions")
+        b.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+        if bench.add_arguments is not None:
+            bench.add_arguments(b)
+        b.set_defaults(func=run)
+
+
+__all__ = ["BENCHMARKS", "BENCH_MODULES", "Benchmark", "Figure", "benchmark", "load_benchmarks",
+           "register", "render_table", "run", "write_json"]
