@@ -10,9 +10,9 @@ import numpy as np
 
 from mowm.sim.robot import TCP_LINK
 
-STATIC_EYE = (0.0, 1.05, 1.15)
-STATIC_TARGET = (0.0, 0.36, 0.0)
-STATIC_FOV = 48.0
+STATIC_EYE = (0.0, 0.9, 0.95)
+STATIC_TARGET = (0.0, 0.3, -0.04)
+STATIC_FOV = 54.0
 
 
 class Camera:
