@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 
 from mowm.bench.core import BENCHMARKS, Benchmark, Figure, benchmark, render_table, write_json
 from mowm.config import Params
@@ -36,13 +37,18 @@ def load_benchmarks() -> list[str]:
 def run(args: argparse.Namespace, params: Params) -> int:
     """Run the chosen benchmark, print its table and optionally write the JSON."""
     bench = BENCHMARKS.get(args.bench_name)
+    load0 = os.getloadavg()[0]
     figures = bench.measure(args, params)
+    load1 = os.getloadavg()[0]
     mode = "quick" if args.quick else "full"
     print(render_table(figures, f"mowm bench {bench.name} ({mode}, profile "
                                 f"{params.base.profile})"))
+    # other processes on the machine distort every figure: say how busy it was
+    print(f"\n{os.cpu_count()} CPUs; 1-min load average {load0:.2f} before, {load1:.2f} after")
     if args.json:
-        path = write_json(args.json, bench.name, figures, params, {"quick": bool(args.quick)})
-        print(f"\nwrote {path}")
+        extra = {"quick": bool(args.quick), "load_average": [load0, load1]}
+        path = write_json(args.json, bench.name, figures, params, extra)
+        print(f"wrote {path}")
     return 0
 
 

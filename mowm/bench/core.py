@@ -149,7 +149,7 @@ def render_table(figures: Sequence[Figure], title: str = "") -> str:
 
     def line(r: Sequence[str]) -> str:
         cells = [c.rjust(w) if i in right else c.ljust(w) for i, (c, w) in
-                 enumerate(zip(r, widths))]
+                 enumerate(zip(r, widths, strict=True))]
         return "| " + " | ".join(cells) + " |"
 
     sep = "|" + "|".join(("-" * (w + 1) + ":") if i in right else "-" * (w + 2)

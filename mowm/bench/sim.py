@@ -125,33 +125,37 @@ def bench_physics(params: Params, scene: str, st: Settings) -> list[Figure]:
 def bench_render(params: Params, scene: str, st: Settings) -> list[Figure]:
     """(c) frames/s of the static camera per robot visual and size, and of the gripper camera
     and a whole observation at the default sizes."""
-    from mowm.sim.camera import Camera, gripper_view, static_view
-
     figs: list[Figure] = []
-    s = params.sim
     for visual in VISUALS:
         env = _env(params, scene, render=True, robot_visual=visual, gripper_camera=True)
         try:
-            for size in IMAGE_SIZES:
-                cam = Camera(*static_view(), size)
-                r = measure_rate(lambda c=cam: c.render(env.pb), st.seconds, st.repeats)
-                figs.append(r.figure("render", f"static camera {size}px, robot {visual}",
-                                     "frames/s", size=size, visual=visual))
-
-            def gripper() -> None:
-                view, proj = gripper_view(env.pb, env.robot)
-                Camera(view, proj, s.gripper_image_size).render(env.pb)
-
-            r = measure_rate(gripper, st.seconds, st.repeats)
-            figs.append(r.figure("render", f"gripper camera {s.gripper_image_size}px, robot "
-                                 f"{visual}", "frames/s", size=s.gripper_image_size,
-                                 visual=visual))
-            r = measure_rate(env.get_obs, st.seconds, st.repeats)
-            figs.append(r.figure("render", f"obs static {s.image_size}px + gripper "
-                                 f"{s.gripper_image_size}px, robot {visual}", "obs/s",
-                                 visual=visual))
+            figs += _render_figures(env, visual, params, st)
         finally:
             env.close()
+    return figs
+
+
+def _render_figures(env: Any, visual: str, params: Params, st: Settings) -> list[Figure]:
+    """The ``render`` figures of one env (robot ``visual``, gripper camera on)."""
+    from mowm.sim.camera import Camera, gripper_view, static_view
+
+    s, pb, figs = params.sim, env.pb, []
+    for size in IMAGE_SIZES:
+        cam = Camera(*static_view(), size)
+        r = measure_rate(lambda c=cam: c.render(pb), st.seconds, st.repeats)
+        figs.append(r.figure("render", f"static camera {size}px, robot {visual}", "frames/s",
+                             size=size, visual=visual))
+
+    def gripper() -> None:
+        view, proj = gripper_view(pb, env.robot)
+        Camera(view, proj, s.gripper_image_size).render(pb)
+
+    r = measure_rate(gripper, st.seconds, st.repeats)
+    figs.append(r.figure("render", f"gripper camera {s.gripper_image_size}px, robot {visual}",
+                         "frames/s", size=s.gripper_image_size, visual=visual))
+    r = measure_rate(env.get_obs, st.seconds, st.repeats)
+    figs.append(r.figure("render", f"obs static {s.image_size}px + gripper "
+                         f"{s.gripper_image_size}px, robot {visual}", "obs/s", visual=visual))
     return figs
 
 
@@ -182,6 +186,22 @@ def _control_worker(params: Params, scene: str, st: Settings, seed: int, barrier
         queue.put(("error", traceback.format_exc()))
 
 
+def _collect(procs: list[Any], queue: Any) -> list[tuple[str, Any]]:
+    """One result per worker; a worker that died without one is an error."""
+    import queue as queue_mod
+
+    results: list[tuple[str, Any]] = []
+    deadline = time.monotonic() + BARRIER_TIMEOUT + 60
+    while len(results) < len(procs):
+        try:
+            results.append(queue.get(timeout=1.0))
+        except queue_mod.Empty:
+            dead = [p.exitcode for p in procs if p.exitcode not in (None, 0)]
+            if dead or time.monotonic() > deadline:
+                raise RuntimeError(f"bench worker died (exit codes {dead}) or timed out") from None
+    return results
+
+
 def bench_parallel(params: Params, scene: str, st: Settings, workers: int) -> list[Figure]:
     """(d) control steps/s with the observations of ``params.sim``: one process, then
     ``workers`` processes stepping at the same time (aggregate)."""
@@ -203,7 +223,7 @@ def bench_parallel(params: Params, scene: str, st: Settings, workers: int) -> li
     for p in procs:
         p.start()
     try:
-        results = [queue.get(timeout=BARRIER_TIMEOUT + 60) for _ in procs]
+        results = _collect(procs, queue)
     finally:
         for p in procs:
             p.join(timeout=30)
@@ -212,7 +232,8 @@ def bench_parallel(params: Params, scene: str, st: Settings, workers: int) -> li
     errors = [r for kind, r in results if kind == "error"]
     if errors:
         raise RuntimeError(f"bench worker failed:\n{errors[0]}")
-    windows = list(zip(*(r for _, r in results)))  # per repeat: (n, dt) of every worker
+    # per repeat: the (steps, seconds) of every worker
+    windows = list(zip(*(r for _, r in results), strict=True))
     agg = Rate(tuple(sum(n / dt for n, dt in w) for w in windows),
                sum(n for w in windows for n, _ in w), sum(max(dt for _, dt in w) for w in windows))
     figs.append(agg.figure("control+render", f"{workers} processes, aggregate", "steps/s",

@@ -182,7 +182,7 @@ def table_urdf(lay: Layout) -> str:
     hx, hy = t.desk_size[0] / 2, t.desk_size[1] / 2
     cy = t.desk_front + hy
     # desk top, with a notch in front of the drawer so the hand can reach into the open drawer
-    nx0, nx1 = t.drawer_x - t.drawer_width / 2 - 0.03, t.drawer_x + t.drawer_width / 2 + 0.03
+    nx0, nx1 = t.drawer_x - t.drawer_width / 2 - 0.06, t.drawer_x + t.drawer_width / 2 + 0.06
     back = t.desk_front + t.notch_depth
     base = [
         _box((nx0 + hx, t.desk_size[1], 0.04), ((nx0 - hx) / 2, cy, -0.02), wood),

@@ -39,7 +39,7 @@ class Layout:
     lid_z: float = 0.19
     drawer_width: float = 0.22
     drawer_range: float = 0.24
-    notch_depth: float = 0.06  # the desk top is cut back this far in front of the drawer
+    notch_depth: float = 0.08  # the desk top is cut back this far in front of the drawer
     switch_range: float = 0.08
     lid_rgba: tuple[float, float, float, float] = (0.45, 0.3, 0.18, 1.0)
     block_region: tuple[float, float, float, float] = (-0.27, 0.27, 0.30, 0.43)
