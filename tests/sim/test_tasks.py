@@ -153,15 +153,18 @@ def test_push_with_lifted_block_not_counted(oracle: Tasks) -> None:
 ])
 def test_lift_from_each_surface(oracle: Tasks, surface: tuple, task: str, dz: float) -> None:
     start = make_info({"block_pink": {"pos": (0.2, 0.0, 0.46), "touch": [surface, (ROBOT, 9)]}})
-    end = make_info({"block_pink": {"pos": (0.2, 0.0, 0.46 + dz), "touch": [(ROBOT, 9), (ROBOT, 10)]}})
+    end = make_info({"block_pink": {"pos": (0.2, 0.0, 0.46 + dz),
+                                    "touch": [(ROBOT, 9), (ROBOT, 10)]}})
     assert oracle.get_task_info(start, end) == {task}
 
 
 def test_lift_refused(oracle: Tasks) -> None:
     start = make_info({"block_pink": {"pos": (0.2, 0.0, 0.46)}})
-    table_touch = make_info({"block_pink": {"pos": (0.2, 0.0, 0.52), "touch": [(ROBOT, 9), TABLE_TOP]}})
+    table_touch = make_info({"block_pink": {"pos": (0.2, 0.0, 0.52),
+                                            "touch": [(ROBOT, 9), TABLE_TOP]}})
     assert "lift_pink_block_table" not in oracle.get_task_info(start, table_touch)
-    not_held = make_info({"block_pink": {"pos": (0.2, 0.0, 0.52), "touch": [(UIDS["block_red"], -1)]}})
+    not_held = make_info({"block_pink": {"pos": (0.2, 0.0, 0.52),
+                                         "touch": [(UIDS["block_red"], -1)]}})
     assert "lift_pink_block_table" not in oracle.get_task_info(start, not_held)
     low = make_info({"block_pink": {"pos": (0.2, 0.0, 0.50), "touch": [(ROBOT, 9)]}})
     assert oracle.get_task_info(start, low) == set()
@@ -171,7 +174,8 @@ def test_lift_refused(oracle: Tasks) -> None:
     assert oracle.get_task_info(slider, up) == {"lift_pink_block_slider"}
 
 
-@pytest.mark.parametrize(("dest", "task"), [(PLANK, "place_in_slider"), (DRAWER, "place_in_drawer")])
+@pytest.mark.parametrize(("dest", "task"),
+                         [(PLANK, "place_in_slider"), (DRAWER, "place_in_drawer")])
 def test_place(oracle: Tasks, dest: tuple, task: str) -> None:
     start = make_info(HELD_RED, robot_contacts=((UIDS["block_red"], -1),))
     end = make_info({"block_red": {"touch": [dest]}})
@@ -217,7 +221,8 @@ def test_stack_and_unstack(oracle: Tasks) -> None:
 
 def test_doors_relative(oracle: Tasks) -> None:
     assert oracle.get_task_info(make_info(slide=0.0), make_info(slide=0.2)) == {"move_slider_left"}
-    assert oracle.get_task_info(make_info(slide=0.28), make_info(slide=0.1)) == {"move_slider_right"}
+    assert oracle.get_task_info(make_info(slide=0.28),
+                                make_info(slide=0.1)) == {"move_slider_right"}
     assert oracle.get_task_info(make_info(slide=0.0), make_info(slide=0.14)) == set()
     assert oracle.get_task_info(make_info(drawer=0.0), make_info(drawer=0.13)) == {"open_drawer"}
     assert oracle.get_task_info(make_info(drawer=0.22), make_info(drawer=0.05)) == {"close_drawer"}
@@ -228,8 +233,9 @@ def test_doors_relative(oracle: Tasks) -> None:
 
 
 def test_lights(oracle: Tasks) -> None:
-    assert oracle.get_task_info(make_info(lightbulb=0), make_info(lightbulb=1)) == {"turn_on_lightbulb"}
-    assert oracle.get_task_info(make_info(lightbulb=1), make_info(lightbulb=0)) == {"turn_off_lightbulb"}
+    off, on = make_info(lightbulb=0), make_info(lightbulb=1)
+    assert oracle.get_task_info(off, on) == {"turn_on_lightbulb"}
+    assert oracle.get_task_info(on, off) == {"turn_off_lightbulb"}
     assert oracle.get_task_info(make_info(led=0), make_info(led=1)) == {"turn_on_led"}
     assert oracle.get_task_info(make_info(led=1), make_info(led=0)) == {"turn_off_led"}
     assert oracle.get_task_info(make_info(led=1), make_info(led=1)) == set()
@@ -251,8 +257,10 @@ def test_push_into_drawer(oracle: Tasks) -> None:
 def test_task_filter_and_custom_specs(oracle: Tasks) -> None:
     start, end = make_info(led=0, drawer=0.0), make_info(led=1, drawer=0.2)
     assert oracle.get_task_info(start, end) == {"turn_on_led", "open_drawer"}
-    assert oracle.get_task_info_for_set(start, end, {"open_drawer", "close_drawer"}) == {"open_drawer"}
+    only_drawer = oracle.get_task_info_for_set(start, end, {"open_drawer", "close_drawer"})
+    assert only_drawer == {"open_drawer"}
     small = Tasks({"open_a_bit": ("move_door_rel", "base__drawer", 0.05)})
-    assert small.get_task_info(start, end) == {"open_a_bit"} and small.task_to_id == {"open_a_bit": 0}
+    assert small.get_task_info(start, end) == {"open_a_bit"}
+    assert small.task_to_id == {"open_a_bit": 0}
     with pytest.raises(ValueError):
         Tasks({"bad": ("get_task_info",)})

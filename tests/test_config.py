@@ -1,0 +1,114 @@
+"""Tests of mowm.config: merging overlays, validation errors that name the key and the file,
+and the CLI's exit status on a bad params file."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mowm.cli import main
+from mowm.config import ROOT, Params, ParamsError, as_dict, load_params
+
+PARAMS = ROOT / "params.yaml"
+SMOKE = ROOT / "workflow" / "params" / "smoke.yaml"
+
+
+def _yaml(tmp_path: Path, text: str, name: str = "overlay.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_default_params() -> None:
+    p = load_params(PARAMS)
+    assert isinstance(p, Params)
+    assert p.base.profile == "default" and p.sim.image_size == 64
+    assert p.data.train_scenes == ("A", "B", "C") and isinstance(p.data.train_scenes, tuple)
+    assert p.data.episodes_per_scene == 5
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.sim.image_size = 128  # type: ignore[misc]
+
+
+def test_smoke_overlay_merges() -> None:
+    base, p = load_params(PARAMS), load_params(PARAMS, SMOKE)
+    assert p.base.profile == "smoke"
+    assert p.data.root == "data/calvin_sim_smoke"
+    assert (p.data.episodes_per_scene, p.data.tasks_per_episode) == (1, 3)
+    assert p.data.val_episodes_per_scene == 1
+    assert p.eval.num_sequences == 4 and p.eval.videos == 1 and p.sim_report.starts == 2
+    # keys the overlay does not name keep params.yaml's values (a deep merge)
+    assert p.data.workers == base.data.workers == 2
+    assert p.data.train_scenes == base.data.train_scenes
+    assert p.eval.ep_len == base.eval.ep_len == 360 and p.sim == base.sim
+    assert as_dict(p)["data"]["root"] == "data/calvin_sim_smoke"
+
+
+def test_later_overlay_wins(tmp_path: Path) -> None:
+    a = _yaml(tmp_path, "sim: {image_size: 128}\n", "a.yaml")
+    b = _yaml(tmp_path, "sim: {image_size: 200, robot_visual: box}\n", "b.yaml")
+    p = load_params(PARAMS, a, b)
+    assert p.sim.image_size == 200 and p.sim.robot_visual == "box"
+    assert load_params(PARAMS, b, a).sim.image_size == 128
+
+
+def test_unknown_key_names_key_and_file(tmp_path: Path) -> None:
+    bad = _yaml(tmp_path, "sim:\n  imagesize: 128\n")
+    with pytest.raises(ParamsError) as e:
+        load_params(PARAMS, bad)
+    assert "sim.imagesize" in str(e.value) and str(bad) in str(e.value)
+    assert "unknown key" in str(e.value)
+
+
+def test_unknown_section(tmp_path: Path) -> None:
+    bad = _yaml(tmp_path, "simulator: {image_size: 1}\n")
+    with pytest.raises(ParamsError, match="simulator"):
+        load_params(PARAMS, bad)
+
+
+def test_mistyped_value_names_key(tmp_path: Path) -> None:
+    bad = _yaml(tmp_path, "data:\n  workers: two\n")
+    with pytest.raises(ParamsError) as e:
+        load_params(PARAMS, bad)
+    assert "data.workers" in str(e.value) and str(bad) in str(e.value)
+
+
+def test_bad_enum_names_key(tmp_path: Path) -> None:
+    bad = _yaml(tmp_path, "sim: {robot_visual: shiny}\n")
+    with pytest.raises(ParamsError, match=r"sim\.robot_visual"):
+        load_params(PARAMS, bad)
+
+
+def test_missing_file_named(tmp_path: Path) -> None:
+    missing = tmp_path / "nope.yaml"
+    with pytest.raises(ParamsError, match="nope.yaml"):
+        load_params(PARAMS, missing)
+
+
+def test_not_a_mapping(tmp_path: Path) -> None:
+    bad = _yaml(tmp_path, "- just\n- a list\n")
+    with pytest.raises(ParamsError, match="mapping"):
+        load_params(bad)
+
+
+def test_cli_reports_bad_params(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = _yaml(tmp_path, "eval:\n  num_sequence: 3\n", "bad.yaml")
+    rc = main(["eval", "--params", str(PARAMS), "--params", str(bad)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "eval.num_sequence" in err and "bad.yaml" in err and err.startswith("mowm: error:")
+
+
+def test_cli_exit_status_subprocess(tmp_path: Path) -> None:
+    bad = _yaml(tmp_path, "eval:\n  workers: -1\n", "bad.yaml")
+    proc = subprocess.run([sys.executable, "-m", "mowm.cli", "eval", "--params", str(bad)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 2
+    assert "eval.workers" in proc.stderr and "bad.yaml" in proc.stderr
+    missing = tmp_path / "absent.yaml"
+    proc = subprocess.run([sys.executable, "-m", "mowm.cli", "eval", "--params", str(missing)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 2 and "absent.yaml" in proc.stderr
