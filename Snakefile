@@ -1,0 +1,60 @@
+"""mowm: the paper's pipeline as one DAG. Thin: config, validation, rules/*.smk, `rule all`.
+
+    snakemake --cores 2 all                                           # default profile
+    snakemake --cores 2 all --configfile workflow/params/smoke.yaml   # smoke overlay
+
+Rules pass paths and ``--params`` only; every parameter is read by ``mowm`` from params.yaml
+and the overlays given with ``--configfile`` (handed on in the same order).
+"""
+
+import shlex
+from glob import glob
+from pathlib import Path
+
+from snakemake.utils import min_version, validate
+
+min_version("9.0")
+
+
+configfile: "params.yaml"
+
+
+validate(config, "workflow/schemas/params.schema.yaml")
+
+if workflow.config_settings.config:
+    raise ValueError(
+        "--config is not handed on to the mowm commands; put the values in an overlay "
+        "YAML and pass it with --configfile"
+    )
+
+# params.yaml, then every --configfile overlay in order: what each mowm command merges.
+PARAMS_FILES = list(
+    dict.fromkeys(
+        ["params.yaml"]
+        + [
+            (
+                str(p.relative_to(Path.cwd()))
+                if p.is_relative_to(Path.cwd())
+                else str(p)
+            )
+            for p in map(Path, workflow.overwrite_configfiles)
+        ]
+    )
+)
+PARAMS = " ".join(f"--params {shlex.quote(p)}" for p in PARAMS_FILES)
+PROFILE = config["base"]["profile"]
+
+
+wildcard_constraints:
+    scene="[ABCD]",
+
+
+include: "workflow/rules/data.smk"
+include: "workflow/rules/eval.smk"
+
+
+rule all:
+    input:
+        config["data"]["root"],
+        f"results/eval/expert_{config['eval']['scene']}/results.json",
+    default_target: True

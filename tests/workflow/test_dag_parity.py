@@ -1,0 +1,157 @@
+"""Snakemake's rules and DVC's stages are one DAG: same names, commands, outputs and code deps."""
+
+from __future__ import annotations
+
+import re
+import shlex
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+import yaml
+from workflow_helpers import ROOT, run_snakemake
+
+IGNORED_PARTS = ("__pycache__",)
+
+
+@dataclass
+class Step:
+    """One rule or stage: its command (split, ``--params`` pairs removed) and files."""
+
+    name: str
+    argv: list[str] = field(default_factory=list)
+    params_files: list[str] = field(default_factory=list)
+    outputs: set[str] = field(default_factory=set)
+    code: set[str] = field(default_factory=set)
+
+
+def split_command(cmd: str) -> tuple[list[str], list[str]]:
+    """``(argv without --params pairs or redirections, the --params files in order)``."""
+    argv, params = [], []
+    tokens = shlex.split(cmd)
+    i = 0
+    while i < len(tokens):
+        tok = tokens[i]
+        if re.fullmatch(r"\d?>>?|&>|2>&1", tok):  # a redirection ends the command proper
+            break
+        if tok == "--params":
+            params.append(tokens[i + 1])
+            i += 2
+            continue
+        argv.append(tok)
+        i += 1
+    return argv, params
+
+
+def _files(path: Path) -> set[str]:
+    """``path`` itself, or every file below a directory, relative to ROOT."""
+    if path.is_file():
+        return {path.relative_to(ROOT).as_posix()}
+    return {p.relative_to(ROOT).as_posix() for p in path.rglob("*")
+            if p.is_file() and not any(part in IGNORED_PARTS for part in p.parts)
+            and p.suffix != ".pyc"}
+
+
+def snakemake_steps(*extra: str) -> dict[str, Step]:
+    """The jobs of a forced dry run of every target, parsed from ``-n -p`` output."""
+    proc = run_snakemake(["-n", "-p", "--forceall", "--cores", "1", "all", "sim_report",
+                          *extra], cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout
+    steps: dict[str, Step] = {}
+    cur: Step | None = None
+    inputs: list[str] = []
+    for line in proc.stdout.splitlines():
+        if m := re.fullmatch(r"(?:local)?rule (\w+):", line.strip()):
+            cur = None if m.group(1) == "all" else steps.setdefault(m.group(1), Step(m.group(1)))
+            inputs = []
+        elif cur is None:
+            continue
+        elif m := re.fullmatch(r"\s+input: (.*)", line):
+            inputs = m.group(1).split(", ")
+        elif m := re.fullmatch(r"\s+output: (.*)", line):
+            cur.outputs = set(m.group(1).split(", "))
+        elif line.startswith("Shell command: "):
+            cur.argv, cur.params_files = split_command(line.removeprefix("Shell command: "))
+            cur.code = {f for f in inputs if f not in cur.params_files}
+    return steps
+
+
+def dvc_steps() -> tuple[dict[str, Step], dict[str, list[str]]]:
+    """The stages of dvc.yaml as DVC resolves them, and the params keys of each."""
+    from dvc.repo import Repo
+
+    steps: dict[str, Step] = {}
+    keys: dict[str, list[str]] = {}
+    with Repo(str(ROOT)) as repo:
+        for st in repo.index.stages:
+            argv, params = split_command(st.cmd)
+            step = Step(st.name, argv, params, {str(o.def_path) for o in st.outs})
+            keys[st.name] = []
+            for dep in st.deps:
+                if hasattr(dep, "params"):
+                    keys[st.name] += list(dep.params or [])
+                else:
+                    step.code |= _files(ROOT / str(dep.def_path))
+            steps[st.name] = step
+    return steps, keys
+
+
+@pytest.fixture(scope="module")
+def both() -> tuple[dict[str, Step], dict[str, Step]]:
+    return snakemake_steps(), dvc_steps()[0]
+
+
+def test_same_names(both: tuple[dict[str, Step], dict[str, Step]]) -> None:
+    smk, dvc = both
+    assert smk, "the dry run listed no jobs"
+    assert sorted(smk) == sorted(dvc)
+    for name in smk:
+        assert re.fullmatch(r"[a-z]+(_[a-z0-9]+)+", name), f"{name}: not snake_case verb_noun"
+
+
+def test_same_commands(both: tuple[dict[str, Step], dict[str, Step]]) -> None:
+    smk, dvc = both
+    for name, step in smk.items():
+        assert step.argv == dvc[name].argv, name
+        assert step.params_files == dvc[name].params_files == ["params.yaml"], name
+
+
+def test_same_outputs(both: tuple[dict[str, Step], dict[str, Step]]) -> None:
+    smk, dvc = both
+    for name, step in smk.items():
+        assert step.outputs == dvc[name].outputs, name
+
+
+def test_same_code_deps(both: tuple[dict[str, Step], dict[str, Step]]) -> None:
+    """Snakemake's code inputs are DVC's code deps (dirs expanded): a new file in a dep dir that
+    the Snakemake globs miss fails here."""
+    smk, dvc = both
+    for name, step in smk.items():
+        assert step.code, f"{name}: no code inputs"
+        assert step.code == dvc[name].code, name
+
+
+def test_dvc_params_keys_exist() -> None:
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    for name, keys in dvc_steps()[1].items():
+        assert keys, f"{name}: lists no params"
+        for key in keys:
+            node = params
+            for part in key.split("."):
+                assert isinstance(node, dict) and part in node, f"{name}: params key {key}"
+                node = node[part]
+
+
+def test_overlays_are_handed_on() -> None:
+    """Every --configfile reaches every mowm command, after params.yaml and in order."""
+    steps = snakemake_steps("--configfile", "workflow/params/smoke.yaml")
+    for name, step in steps.items():
+        assert step.params_files == ["params.yaml", "workflow/params/smoke.yaml"], name
+
+
+def test_config_flag_is_refused() -> None:
+    """--config values would not reach mowm: the workflow refuses them."""
+    proc = run_snakemake(["-n", "--cores", "1", "--config", "data={root: data/elsewhere}"],
+                         cwd=ROOT)
+    assert proc.returncode != 0
+    assert "--config is not handed on" in proc.stdout

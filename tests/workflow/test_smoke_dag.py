@@ -1,0 +1,56 @@
+"""The whole DAG on the smoke overlay, in a scratch copy of the workflow (CI's end-to-end run)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import yaml
+from workflow_helpers import ROOT, run_snakemake
+
+from mowm.data.calvin import is_complete
+
+SMOKE = "workflow/params/smoke.yaml"
+TIMEOUT_S = 900  # a few minutes on 2 cores; a hang fails instead of blocking CI
+
+
+def _tail(path: Path, n: int = 40) -> str:
+    return "\n".join(path.read_text().splitlines()[-n:]) if path.is_file() else f"({path}: none)"
+
+
+def test_smoke_dag(workflow_copy: Callable[[], Path]) -> None:
+    wf = workflow_copy()
+    smoke = yaml.safe_load((ROOT / SMOKE).read_text())
+    profile = smoke["base"]["profile"]
+    root = wf / smoke["data"]["root"]
+
+    proc = run_snakemake(["--cores", "2", "all", "--configfile", SMOKE], cwd=wf,
+                         timeout=TIMEOUT_S)
+    logs = "\n".join(f"--- {p.relative_to(wf)}\n{_tail(p)}" for p in sorted(wf.glob("logs/*/*")))
+    assert proc.returncode == 0, f"{proc.stdout[-6000:]}\n{logs}"
+
+    # the dataset: the overlay's root, complete, and the default root never made
+    assert is_complete(root), f"{root} is not a complete CALVIN-format dataset"
+    for split in ("training", "validation"):
+        assert (root / split / "lang_annotations" / "auto_lang_ann.npy").is_file(), split
+        assert sorted((root / split).glob("episode_*.npz")), split
+    default_root = yaml.safe_load((ROOT / "params.yaml").read_text())["data"]["root"]
+    assert not (wf / default_root).exists()
+
+    # the evaluation: CALVIN's metrics over the overlay's number of chains
+    scene = smoke.get("eval", {}).get("scene", "D")
+    res = json.loads((wf / "results" / "eval" / f"expert_{scene}" / "results.json").read_text())
+    assert res["num_sequences"] == smoke["eval"]["num_sequences"]
+    assert 0.0 <= res["avg_len"] <= res["chain_length"]
+    assert f"avg_len: {res['avg_len']:.2f}" in _tail(wf / "logs" / "eval_expert" / f"{scene}.log")
+
+    # every rule that ran left its log and benchmark
+    for rule, stem in (("generate_sim_data", profile), ("eval_expert", scene)):
+        assert (wf / "logs" / rule / f"{stem}.log").is_file(), rule
+        assert (wf / "benchmarks" / rule / f"{stem}.tsv").is_file(), rule
+
+    # and the finished DAG is up to date: a second run has nothing to do
+    again = run_snakemake(["-n", "--cores", "2", "all", "--configfile", SMOKE], cwd=wf)
+    assert again.returncode == 0, again.stdout
+    assert "Nothing to be done" in again.stdout, again.stdout[-3000:]

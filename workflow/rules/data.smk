@@ -1,0 +1,25 @@
+# Data: the play table's expert play data in CALVIN's format (default and smoke profiles).
+# The paper profile reads real CALVIN at data.root instead and has no rule that makes it, so
+# Snakemake never deletes (and re-creates) a real dataset.
+
+
+if PROFILE != "paper":
+
+    rule generate_sim_data:
+        input:
+            code=sorted(glob("mowm/sim/*.py") + glob("mowm/data/*.py"))
+            + ["mowm/encoders/text.py"],
+            params=PARAMS_FILES,
+        output:
+            directory(config["data"]["root"]),
+        params:
+            params=PARAMS,
+        log:
+            f"logs/generate_sim_data/{PROFILE}.log",
+        benchmark:
+            f"benchmarks/generate_sim_data/{PROFILE}.tsv"
+        conda:
+            "../envs/mowm.yaml"
+        threads: config["data"]["workers"]
+        shell:
+            "mowm generate-sim-data {params.params} > {log} 2>&1"
