@@ -43,6 +43,8 @@ PARAMS_FILES = list(
 )
 PARAMS = " ".join(f"--params {shlex.quote(p)}" for p in PARAMS_FILES)
 PROFILE = config["base"]["profile"]
+# results of an overlay profile live apart, so a smoke run never replaces the default's
+RESULTS = "results" if PROFILE == "default" else f"results/{PROFILE}"
 
 
 wildcard_constraints:
@@ -56,5 +58,5 @@ include: "workflow/rules/eval.smk"
 rule all:
     input:
         config["data"]["root"],
-        f"results/eval/expert_{config['eval']['scene']}/results.json",
+        f"{RESULTS}/eval/expert_{config['eval']['scene']}/results.json",
     default_target: True

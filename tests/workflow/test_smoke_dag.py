@@ -40,7 +40,9 @@ def test_smoke_dag(workflow_copy: Callable[[], Path]) -> None:
 
     # the evaluation: CALVIN's metrics over the overlay's number of chains
     scene = smoke.get("eval", {}).get("scene", "D")
-    res = json.loads((wf / "results" / "eval" / f"expert_{scene}" / "results.json").read_text())
+    res = json.loads((wf / "results" / profile / "eval" / f"expert_{scene}" / "results.json")
+                     .read_text())
+    assert not (wf / "results" / "eval").exists()  # the default profile's results untouched
     assert res["num_sequences"] == smoke["eval"]["num_sequences"]
     assert 0.0 <= res["avg_len"] <= res["chain_length"]
     assert f"avg_len: {res['avg_len']:.2f}" in _tail(wf / "logs" / "eval_expert" / f"{scene}.log")

@@ -9,10 +9,11 @@ rule eval_expert:
         code=EVAL_CODE,
         params=PARAMS_FILES,
     output:
-        summary="results/eval/expert_{scene}/results.json",
-        chains="results/eval/expert_{scene}/results.jsonl",
+        summary=f"{RESULTS}/eval/expert_{{scene}}/results.json",
+        chains=f"{RESULTS}/eval/expert_{{scene}}/results.jsonl",
     params:
         params=PARAMS,
+        out=lambda wc: f"{RESULTS}/eval/expert_{wc.scene}",
     log:
         "logs/eval_expert/{scene}.log",
     benchmark:
@@ -22,7 +23,7 @@ rule eval_expert:
     threads: config["eval"]["workers"]
     shell:
         "mowm eval --policy expert --scene {wildcards.scene}"
-        " --out results/eval/expert_{wildcards.scene} {params.params} > {log} 2>&1"
+        " --out {params.out} {params.params} > {log} 2>&1"
 
 
 rule sim_report:
@@ -30,8 +31,8 @@ rule sim_report:
         code=EVAL_CODE,
         params=PARAMS_FILES,
     output:
-        table="results/sim_report.md",
-        rows="results/sim_report.json",
+        table=f"{RESULTS}/sim_report.md",
+        rows=f"{RESULTS}/sim_report.json",
     params:
         params=PARAMS,
     log:
