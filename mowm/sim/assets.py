@@ -204,7 +204,10 @@ def table_urdf(lay: Layout) -> str:
     # drawer housing under the desk top: side walls, back, floor guides
     dx, dw = t.drawer_x, t.drawer_width
     for s in (-1, 1):
-        base.append(_box((0.015, 0.26, 0.12), (dx + s * (dw / 2 + 0.012), t.desk_front + 0.13, -0.10),
+        # (only under the desk top: the notch in front stays clear for the hand)
+        depth = 0.26 - t.notch_depth
+        base.append(_box((0.015, depth, 0.12), (dx + s * (dw / 2 + 0.012),
+                                                t.desk_front + t.notch_depth + depth / 2, -0.10),
                          dark))
     base.append(_box((dw + 0.04, 0.015, 0.12), (dx, t.desk_front + 0.27, -0.10), dark))
     # switch rail and lightbulb pole, LED socket

@@ -9,7 +9,7 @@ from collections.abc import Callable, Generator, Iterator
 
 import numpy as np
 
-from mowm.sim.skills import YAW_CENTER, Actions, Skills, closing_yaw
+from mowm.sim.skills import MAX_GRASP, YAW_CENTER, Actions, Skills, closing_yaw
 from mowm.sim.robot import wrap
 
 COLOURS = ("red", "blue", "pink")
@@ -99,9 +99,36 @@ class Expert(Skills):
         if self._contact_link(name, "plank_link"):  # in the shelf: the hand along y (lid)
             axis = math.pi / 2
         elif self._contact_link(name, "drawer_link"):
-            off = abs(self.block_pose(name)[0][0] - self.env.layout.drawer_x)
-            axis = 0.0 if off < 0.04 else math.pi / 2
+            axis = self._drawer_grasp_axis(name)
         return (yield from self.pick(name, lift=0.12, axis=axis))
+
+    def _drawer_grasp_axis(self, name: str) -> float:
+        """A closing direction for a block in the open drawer whose fingers stay inside the tray
+        and whose hand stays clear of the desk top around the notch (x preferred)."""
+        lay = self.env.layout
+        b = self.block_pose(name)[0]
+        front = lay.desk_front - self._door("base__drawer")
+        notch_half = lay.drawer_width / 2 + 0.06
+        axes, _ = self.block_axes(name)
+        sides = [a for a, length in axes if length <= MAX_GRASP] or [axes[0][0]]
+
+        def clear(angle: float) -> bool:
+            c = np.array([math.cos(angle), math.sin(angle)])
+            n = np.array([-c[1], c[0]])
+            fingers = [b[:2] + k * 0.053 * c for k in (-1, 1)]
+            hand = [b[:2] + i * 0.106 * c + j * 0.036 * n for i in (-1, 1) for j in (-1, 1)]
+            fingers_in = all(abs(f[0] - lay.drawer_x) < lay.drawer_width / 2 - 0.012
+                             and f[1] > front + 0.02 for f in fingers)
+            hand_clear = all(h[1] < lay.desk_front - 0.005 or (
+                abs(h[0] - lay.drawer_x) < notch_half - 0.005
+                and h[1] < lay.desk_front + lay.notch_depth - 0.005) for h in hand)
+            return fingers_in and hand_clear
+
+        def off_x(a: float) -> float:
+            return abs((a + math.pi / 2) % math.pi - math.pi / 2)
+
+        ok = [a for a in sorted(sides, key=off_x) if clear(a)]
+        return ok[0] if ok else min(sides, key=off_x)
 
     def place_held(self, target_xy, surface_z: float, block_yaw: float | None = None,
                    hand_yaw: float | None = None) -> Actions:
