@@ -98,6 +98,7 @@ class Expert(Skills):
         axis = None
         if self._contact_link(name, "plank_link"):  # in the shelf: the hand along y (lid)
             axis = math.pi / 2
+            yield from self._clear_lid(float(self.block_pose(name)[0][0]))
         elif self._contact_link(name, "drawer_link"):
             axis = self._drawer_grasp_axis(name)
         return (yield from self.pick(name, lift=0.12, axis=axis))
@@ -178,19 +179,40 @@ class Expert(Skills):
 
     # -- furniture -------------------------------------------------------------------------
     def slider(self, direction: str) -> Actions:
-        lay = self.env.layout
         for _ in range(3):
             s0 = self._door("base__slide")
-            goal = lay.slider_range - 0.005 if direction == "left" else 0.005
-            sign = -1 if direction == "left" else 1  # lid moves -x when the state grows
-            knob = np.array([lay.lid_x(s0), lay.knob_y, lay.lid_z + 0.03])
-            start = knob - np.array([sign * 0.034, 0, 0])
-            end_x = lay.lid_x(goal) - sign * 0.028
-            yield from self.push_line(start, (end_x, start[1], start[2]), math.pi)
-            yield from self.lift_to_safe(grip=-1)
+            yield from self._push_lid(direction)
             if abs(self._door("base__slide") - s0) > 0.16:
                 return True
         return False
+
+    def _push_lid(self, direction: str) -> Actions:
+        """One push of the lid's knob to the end of its travel (``left``: the state grows and
+        the lid moves towards -x)."""
+        lay = self.env.layout
+        s0 = self._door("base__slide")
+        goal = lay.slider_range - 0.005 if direction == "left" else 0.005
+        sign = -1 if direction == "left" else 1
+        knob = np.array([lay.lid_x(s0), lay.knob_y, lay.lid_z + 0.03])
+        start = knob - np.array([sign * 0.034, 0, 0])
+        end_x = lay.lid_x(goal) - sign * 0.028
+        yield from self.push_line(start, (end_x, start[1], start[2]), math.pi)
+        yield from self.lift_to_safe(grip=-1)
+        return True
+
+    def _lid_span(self) -> tuple[float, float]:
+        lay = self.env.layout
+        c = lay.lid_x(self._door("base__slide"))
+        return c - lay.slider_width / 4, c + lay.slider_width / 4
+
+    def _clear_lid(self, x: float, margin: float = 0.045) -> Actions:
+        """Slide the lid on if it still hangs over the hand's way down at ``x`` (a subtask ends
+        as soon as the lid has moved far enough for the oracle, often halfway)."""
+        lo, hi = self._lid_span()
+        if hi < x - margin or lo > x + margin:
+            return True
+        yield from self._push_lid("left" if (lo + hi) / 2 < x else "right")
+        return True
 
     def drawer(self, direction: str) -> Actions:
         lay = self.env.layout
@@ -242,9 +264,12 @@ class Expert(Skills):
 
     def place_in_slider(self) -> Actions:
         lay = self.env.layout
-        side = "left" if self._door("base__slide") < lay.slider_range / 2 else "right"
-        # the hand along y, clear of the lid over the other half
-        return (yield from self.place_held(lay.slider_compartment(side), lay.plank_z,
+        lo, hi = self._lid_span()
+        side = "left" if (lo + hi) / 2 > lay.slider_x else "right"
+        x, y = lay.slider_compartment(side)
+        # away from the lid's edge when it stopped halfway; the hand along y, clear of it
+        x = max(x, hi + 0.05) if side == "right" else min(x, lo - 0.05)
+        return (yield from self.place_held((x, y), lay.plank_z,
                                            hand_yaw=closing_yaw(math.pi / 2)))
 
     def place_in_drawer(self) -> Actions:
