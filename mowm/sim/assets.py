@@ -108,24 +108,20 @@ def _mat(rgba: str) -> str:
     return "c" + hashlib.md5(rgba.encode()).hexdigest()[:8]
 
 
-def _box(size: tuple[float, float, float], xyz: tuple[float, float, float], rgba: str) -> str:
+def _box(size: tuple[float, float, float], xyz: tuple[float, float, float], rgba: str,
+         collide: bool = True) -> str:
+    """A box link element: visual, plus collision unless ``collide`` is False."""
     s = " ".join(f"{v:.4f}" for v in size)
     o = " ".join(f"{v:.4f}" for v in xyz)
-    return (
-        f'<visual><origin xyz="{o}"/><geometry><box size="{s}"/></geometry>'
-        f'<material name="{_mat(rgba)}"><color rgba="{rgba}"/></material></visual>'
-        f'<collision><origin xyz="{o}"/><geometry><box size="{s}"/></geometry></collision>'
-    )
+    geom = f'<origin xyz="{o}"/><geometry><box size="{s}"/></geometry>'
+    out = (f'<visual>{geom}<material name="{_mat(rgba)}"><color rgba="{rgba}"/></material>'
+           '</visual>')
+    return out + (f"<collision>{geom}</collision>" if collide else "")
 
 
 def _vbox(size: tuple[float, float, float], xyz: tuple[float, float, float], rgba: str) -> str:
     """Visual-only box (no collision)."""
-    s = " ".join(f"{v:.4f}" for v in size)
-    o = " ".join(f"{v:.4f}" for v in xyz)
-    return (
-        f'<visual><origin xyz="{o}"/><geometry><box size="{s}"/></geometry>'
-        f'<material name="{_mat(rgba)}"><color rgba="{rgba}"/></material></visual>'
-    )
+    return _box(size, xyz, rgba, collide=False)
 
 
 def _inertial(mass: float) -> str:
