@@ -14,6 +14,7 @@ from mowm.config import ParamsError, load_params
 
 COMMAND_MODULES = (
     "mowm.data.generate",
+    "mowm.data.preprocess",
     "mowm.sim.report",
     "mowm.eval.rollout",
     "mowm.bench",

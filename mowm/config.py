@@ -81,12 +81,48 @@ class SimReportConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class ClipsConfig:
+    """``mowm preprocess``: clips with aligned temporal sampling (paper section 3.1).
+
+    A clip is a current frame ``k``, ``T`` future frames ``k + i * interval`` (i = 1..T) and the
+    action chunk of the same physical time at the control rate: ``rel_actions`` of frames
+    ``k .. k + chunk - 1`` with ``chunk`` <= ``T * interval`` (default: equal).
+    """
+
+    root: str = "data/clips"
+    T: int = 4
+    interval: int = 4
+    stride: int = 8
+    image_size: int = 64
+    chunk: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("T", "interval", "stride", "image_size"):
+            if getattr(self, name) < 1:
+                raise ParamsError(f"clips.{name}: must be >= 1, got {getattr(self, name)}")
+        if self.chunk is not None and not 1 <= self.chunk <= self.T * self.interval:
+            raise ParamsError(f"clips.chunk: {self.chunk} must be in 1..T*interval = "
+                              f"{self.T * self.interval}")
+
+    @property
+    def span(self) -> int:
+        """Frames from the current frame to the last future frame (``T * interval``)."""
+        return self.T * self.interval
+
+    @property
+    def chunk_len(self) -> int:
+        """Length of the action chunk (``chunk``, or ``T * interval`` when unset)."""
+        return self.span if self.chunk is None else self.chunk
+
+
+@dataclass(frozen=True, kw_only=True)
 class Params:
     base: BaseConfig = field(default_factory=BaseConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     data: DataConfig = field(default_factory=DataConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     sim_report: SimReportConfig = field(default_factory=SimReportConfig)
+    clips: ClipsConfig = field(default_factory=ClipsConfig)
 
 
 def _merge(a: dict, b: dict) -> dict:

@@ -287,7 +287,7 @@ class Expert(Skills):
             return False
         b = self.block_pose(name)[0]
         if abs(b[0] - lay.drawer_x) > 0.02:
-            y = float(np.clip(b[1], lay.block_region[2], lay.block_region[3]))
+            y = lay.block_region[2] + 0.02  # towards the front: the hand clear of the shelf
             yield from self.push_to(name, (lay.drawer_x, y), tol=0.012, speed=0.55,
                                     stop=lambda: abs(self.block_pose(name)[0][0] - lay.drawer_x)
                                     < 0.015)

@@ -1,0 +1,285 @@
+"""Training clips with aligned temporal sampling (paper section 3.1, last paragraph).
+
+Both world models and the policy read the same clips, so the pixel WM, the latent WM and the
+actions line up step for step. Inside every language-annotated window ``[s, e]`` of a
+CALVIN-format split a clip starts at each ``k = s, s + stride, ... <= e`` and holds
+
+* frames ``k, k + interval, ..., k + T * interval`` (the current frame and ``T`` futures);
+* the action chunk of the same physical time at the control rate: ``rel_actions`` of frames
+  ``k .. k + chunk - 1`` (``chunk`` = ``T * interval`` unless params shorten it);
+* ``robot_obs`` of frame ``k`` and the annotation index into the split's ``lang``.
+
+A clip needs frames up to ``k + T * interval`` of its own episode; clips that run past the
+episode end are dropped (counted in the metadata). A clip may run past its window's end, since
+the window start is what CALVIN labels; ``in_window`` in the index says whether it stays inside.
+
+On disk, per split, ``<clips.root>/<profile>/<split>/``:
+
+* ``frames.npy``: uint8 ``[F, H, W, 3]`` of exactly the frames the clips use (memory-mappable);
+* ``index.npz``: per frame row ``frame_ids``, ``robot_obs``, ``scene_obs``; per clip
+  ``clip_frame_ids`` / ``clip_frame_rows`` ``[N, T+1]``, ``action_slice`` ``[N, 2]`` (source
+  frame ids, stop exclusive), ``actions`` ``[N, chunk, 7]``, ``lang_index``, ``episode``,
+  ``in_window``;
+* ``meta.json``: source path, params, counts, the annotations' text and task names.
+
+The profile directory is written inside :func:`~mowm.data.calvin.atomic_dir` (temp then
+rename), and every byte depends only on the source data and params (fixed zip timestamps).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+from tqdm import tqdm
+
+from mowm.config import ClipsConfig, Params
+from mowm.data.calvin import (
+    ROBOT_OBS_DIM,
+    SCENE_OBS_DIM,
+    SPLITS,
+    CalvinSplit,
+    DatasetError,
+    atomic_dir,
+    open_split,
+)
+
+FORMAT = "mowm-clips/1"
+INDEX_FILE = "index.npz"
+FRAMES_FILE = "frames.npy"
+META_FILE = "meta.json"
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+@dataclass(frozen=True)
+class ClipPlan:
+    """Where the clips of one split come from (source frame ids; no pixels yet)."""
+
+    frame_ids: np.ndarray  # [N, T+1] current + future frames
+    action_start: np.ndarray  # [N] first frame of the action chunk (= current frame k)
+    lang_index: np.ndarray  # [N]
+    episode: np.ndarray  # [N] row of ep_start_end_ids
+    in_window: np.ndarray  # [N] bool: the last future frame is inside the window
+    windows: int
+    dropped: int  # clip starts whose span runs past the episode end
+
+
+def plan_clips(split: CalvinSplit, cfg: ClipsConfig) -> ClipPlan:
+    """Aligned sampling: frame ids ``k + i * interval`` (i = 0..T), actions from ``k``."""
+    eps = split.ep_start_end_ids
+    order = np.argsort(eps[:, 0], kind="stable")
+    starts = eps[order, 0]
+    windows = np.asarray(split.lang["info"]["indx"], dtype=np.int64).reshape(-1, 2)
+    offsets = np.arange(cfg.T + 1, dtype=np.int64) * cfg.interval
+    rows: list[tuple[int, int, int, bool]] = []
+    dropped = 0
+    for j, (s, e) in enumerate(windows):
+        pos = int(np.searchsorted(starts, s, side="right")) - 1
+        if pos < 0 or e > eps[order[pos], 1]:
+            raise DatasetError(split.path, f"annotation {j} window ({s}, {e}) is not within "
+                                           "one episode")
+        ep = int(order[pos])
+        ep_end = int(eps[ep, 1])
+        for k in range(int(s), int(e) + 1, cfg.stride):
+            if k + cfg.span > ep_end:
+                dropped += 1
+                continue
+            rows.append((k, j, ep, k + cfg.span <= e))
+    arr = np.array([r[:3] for r in rows], dtype=np.int64).reshape(-1, 3)
+    return ClipPlan(frame_ids=arr[:, :1] + offsets[None, :], action_start=arr[:, 0].copy(),
+                    lang_index=arr[:, 1].copy(), episode=arr[:, 2].copy(),
+                    in_window=np.array([r[3] for r in rows], dtype=bool),
+                    windows=len(windows), dropped=dropped)
+
+
+def resize_image(img: np.ndarray, size: int) -> np.ndarray:
+    """``img`` [H, W, 3] uint8 as ``size`` x ``size`` (area filter down, bilinear up)."""
+    if img.shape[:2] == (size, size):
+        return img
+    import cv2
+
+    shrink = img.shape[0] >= size and img.shape[1] >= size
+    return cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA if shrink
+                      else cv2.INTER_LINEAR)
+
+
+def save_npz(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray]) -> None:
+    """``np.savez`` with fixed member timestamps, so equal arrays give equal bytes."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for name in sorted(arrays):
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_TIME)
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.ascontiguousarray(arrays[name]),
+                                          allow_pickle=False)
+
+
+def _write_json(path: Path, data: Any) -> None:
+    path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+
+
+def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
+                progress: bool = True) -> dict[str, Any]:
+    """Write the clips of one split into directory ``out``; returns its metadata."""
+    plan = plan_clips(split, cfg)
+    n, chunk = len(plan.frame_ids), cfg.chunk_len
+    if n == 0:
+        raise DatasetError(split.path, f"no clip fits: every annotated window's clips need "
+                                       f"{cfg.span} frames (T*interval) before the episode end")
+    frame_ids = np.unique(plan.frame_ids)
+    action_ids = np.unique(plan.action_start[:, None] + np.arange(chunk)[None, :])
+    rows = np.searchsorted(frame_ids, plan.frame_ids)
+    out.mkdir(parents=True, exist_ok=True)
+    size = cfg.image_size
+    store = np.lib.format.open_memmap(out / FRAMES_FILE, mode="w+", dtype=np.uint8,
+                                      shape=(len(frame_ids), size, size, 3))
+    robot_obs = np.zeros((len(frame_ids), ROBOT_OBS_DIM), np.float32)
+    scene_obs = np.zeros((len(frame_ids), SCENE_OBS_DIM), np.float32)
+    rel = np.zeros((len(action_ids), 7), np.float32)
+    wanted = np.union1d(frame_ids, action_ids)
+    source_shape: list[int] | None = None
+    is_frame, is_action = np.isin(wanted, frame_ids), np.isin(wanted, action_ids)
+    r = a = 0
+    for i, fid in enumerate(tqdm(wanted, desc=f"preprocess {split.path.name}", unit="frame",
+                                 disable=not progress, leave=False)):
+        keys = ["rel_actions"] + (["rgb_static", "robot_obs", "scene_obs"] if is_frame[i] else [])
+        f = split.frame(int(fid), keys)
+        if is_frame[i]:
+            img = f["rgb_static"]
+            if source_shape is None:
+                source_shape = list(img.shape)
+            elif list(img.shape) != source_shape:
+                raise DatasetError(split.frame_path(int(fid)), f"rgb_static {img.shape} differs "
+                                                               f"from {tuple(source_shape)}")
+            store[r] = resize_image(img, size)
+            robot_obs[r], scene_obs[r] = f["robot_obs"], f["scene_obs"]
+            r += 1
+        if is_action[i]:
+            rel[a] = f["rel_actions"]
+            a += 1
+    store.flush()
+    del store
+    act_rows = np.searchsorted(action_ids, plan.action_start)[:, None] + np.arange(chunk)
+    save_npz(out / INDEX_FILE, {
+        "frame_ids": frame_ids, "robot_obs": robot_obs, "scene_obs": scene_obs,
+        "clip_frame_ids": plan.frame_ids, "clip_frame_rows": rows.astype(np.int64),
+        "action_slice": np.stack([plan.action_start, plan.action_start + chunk], axis=1),
+        "actions": rel[act_rows], "lang_index": plan.lang_index, "episode": plan.episode,
+        "in_window": plan.in_window,
+    })
+    lang = split.lang["language"]
+    meta = {
+        "format": FORMAT, "split": split.path.name,
+        "source": {"root": source, "split": split.path.name},
+        "params": {**asdict(cfg), "chunk_len": chunk, "span": cfg.span},
+        "image_shape": [size, size, 3], "source_image_shape": source_shape,
+        "counts": {"windows": plan.windows, "windows_with_clips": len(np.unique(plan.lang_index)),
+                   "clips": n, "clips_in_window": int(plan.in_window.sum()),
+                   "dropped_past_episode_end": plan.dropped, "frames": len(frame_ids),
+                   "action_frames": len(action_ids)},
+        "lang": {"ann": [str(x) for x in lang["ann"]], "task": [str(x) for x in lang["task"]]},
+    }
+    _write_json(out / META_FILE, meta)
+    return meta
+
+
+def clips_dir(params: Params, root: str | os.PathLike[str] | None = None) -> Path:
+    """``<clips.root>/<base.profile>`` (or ``<root>/<base.profile>``)."""
+    return Path(params.clips.root if root is None else root) / params.base.profile
+
+
+def preprocess(params: Params, *, source: str | None = None, out: str | None = None,
+               progress: bool = True) -> dict[str, Any]:
+    """Build the clips of every split of ``source`` (default ``data.root``) atomically."""
+    src = source if source is not None else params.data.root
+    final = clips_dir(params, out)
+    splits = [open_split(src, s) for s in SPLITS]
+    summary: dict[str, Any] = {"format": FORMAT, "source": str(src), "splits": {}}
+    with atomic_dir(final, overwrite=True) as tmp:
+        for sp in splits:
+            meta = build_split(sp, params.clips, tmp / sp.path.name, source=str(src),
+                               progress=progress)
+            summary["splits"][sp.path.name] = meta["counts"]
+        summary["params"] = meta["params"]
+        _write_json(tmp / META_FILE, summary)
+    return summary
+
+
+# --------------------------------------------------------------------------- reading
+def load_index(split_dir: str | os.PathLike[str]) -> tuple[dict[str, np.ndarray], dict]:
+    """``(index arrays, meta)`` of a clips split directory, checked for format."""
+    d = Path(split_dir)
+    try:
+        meta = json.loads((d / META_FILE).read_text())
+        with np.load(d / INDEX_FILE, allow_pickle=False) as z:
+            index = {k: z[k] for k in z.files}
+    except FileNotFoundError as e:
+        raise DatasetError(d, f"not a clips directory ({Path(e.filename).name} is missing); "
+                              "run `mowm preprocess`") from None
+    except (OSError, ValueError, zipfile.BadZipFile) as e:
+        raise DatasetError(d, f"unreadable clips index ({e})") from None
+    if meta.get("format") != FORMAT:
+        raise DatasetError(d / META_FILE, f"format {meta.get('format')!r} is not {FORMAT}")
+    return index, meta
+
+
+class ClipDataset(Dataset):
+    """The clips of one split; item ``i`` is a dict of
+
+    ``frames`` float [T+1, 3, H, W] in [0, 1] (current frame first), ``actions`` float
+    [chunk, 7] (``rel_actions`` from the current frame on), ``robot_obs`` float [15] (current
+    frame), ``lang_index`` (into the source split's ``lang`` and :attr:`anns`), ``task`` (str)
+    and ``frame_rows`` long [T+1] (rows of the frame store, what per-frame caches index).
+    ``in_window_only`` keeps only the clips that end inside their annotated window.
+    """
+
+    def __init__(self, split_dir: str | os.PathLike[str], *, in_window_only: bool = False):
+        self.path = Path(split_dir)
+        self.index, self.meta = load_index(self.path)
+        keep = self.index["in_window"] if in_window_only else np.ones(
+            len(self.index["lang_index"]), dtype=bool)
+        self.clips = np.flatnonzero(keep)
+        p = self.meta["params"]
+        self.T, self.interval, self.chunk = int(p["T"]), int(p["interval"]), int(p["chunk_len"])
+        self.image_size = int(p["image_size"])
+        self.tasks: list[str] = self.meta["lang"]["task"]
+        self.anns: list[str] = self.meta["lang"]["ann"]
+        self._frames: np.ndarray | None = None  # opened lazily: one memmap per worker
+
+    @property
+    def frames(self) -> np.ndarray:
+        """The memory-mapped uint8 frame store [F, H, W, 3]."""
+        if self._frames is None:
+            self._frames = np.load(self.path / FRAMES_FILE, mmap_mode="r")
+        return self._frames
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**self.__dict__, "_frames": None}
+
+    def __len__(self) -> int:
+        return len(self.clips)
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        c = int(self.clips[i])
+        rows = self.index["clip_frame_rows"][c]
+        frames = torch.from_numpy(np.ascontiguousarray(self.frames[rows]))
+        lang = int(self.index["lang_index"][c])
+        return {
+            "frames": frames.permute(0, 3, 1, 2).float().div_(255.0),
+            "actions": torch.from_numpy(self.index["actions"][c].copy()),
+            "robot_obs": torch.from_numpy(self.index["robot_obs"][rows[0]].copy()),
+            "lang_index": lang,
+            "task": self.tasks[lang],
+            "frame_rows": torch.from_numpy(rows.copy()),
+        }
+
+
+__all__ = ["ClipDataset", "ClipPlan", "build_split", "clips_dir", "load_index", "plan_clips",
+           "preprocess", "resize_image", "save_npz"]
