@@ -33,3 +33,11 @@ eval:                      # CALVIN-protocol evaluation (`mowm eval`)
 sim_report:                # `mowm sim report`: expert success per task and scene
   starts: 20
   scenes: [A, B, C, D]
+
+clips:                     # `mowm preprocess`: clips with aligned temporal sampling (paper 3.1)
+  root: data/clips         # clips of a profile go to <root>/<base.profile>/<split>/
+  T: 4                     # future frames per clip
+  interval: 4              # control steps between sampled frames (30 Hz control)
+  stride: 8                # control steps between clip starts inside an annotated window
+  image_size: 64           # frames are resized to image_size x image_size if they differ
+  chunk: null              # action chunk length; null = T * interval (the same physical time)

@@ -11,3 +11,7 @@ eval:
   videos: 1
 sim_report:
   starts: 2
+clips:
+  T: 2
+  interval: 4
+  image_size: 32

@@ -47,3 +47,13 @@ properties:
     properties:
       starts: {type: integer, minimum: 1}
       scenes: {type: array, items: {type: string, enum: [A, B, C, D]}, minItems: 1}
+  clips:
+    type: object
+    additionalProperties: false
+    properties:
+      root: {type: string}
+      T: {type: integer, minimum: 1}
+      interval: {type: integer, minimum: 1}
+      stride: {type: integer, minimum: 1}
+      image_size: {type: integer, minimum: 16, maximum: 512}
+      chunk: {type: [integer, "null"], minimum: 1}

@@ -1,0 +1,108 @@
+"""MLflow tracking: URI precedence, one run per stage with params, batched metrics, the
+checkpoint tag and artifact, and the same run continued after a resume (temp sqlite store)."""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from mowm.config import ROOT
+from mowm.tracking import Tracker, artifact_location, flatten, tracking_uri
+from mowm.train import Trainer, seed_everything
+from mowm.train.checkpoint import MODEL_FILE, TRAINER_FILE, list_checkpoints
+
+sys.path.insert(0, str(Path(__file__).parent))
+from mlp_job import Regression, config, make_loss, make_model  # noqa: E402
+
+STEPS = 10
+
+
+@pytest.fixture(scope="module")
+def uri(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """One sqlite store for the module (creating its tables takes seconds)."""
+    return f"sqlite:///{tmp_path_factory.mktemp('mlflow') / 'mlflow.db'}"
+
+
+def test_tracking_uri_precedence(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    assert tracking_uri() == f"sqlite:///{ROOT / 'mlflow.db'}"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "sqlite:///env.db")
+    assert tracking_uri() == "sqlite:///env.db"
+    assert tracking_uri("http://127.0.0.1:5000") == "http://127.0.0.1:5000"
+    assert artifact_location("sqlite:////x/y/m.db", "e") == "file:///x/y/mlruns/e"
+    assert artifact_location("http://h:5000", "e") is None
+    assert flatten({"a": {"b": 1, "c": [1, 2]}, "d": None}) == {
+        "a.b": "1", "a.c": "[1, 2]", "d": "None"}
+
+
+def _fit(out: Path, uri: str) -> Trainer:
+    seed_everything(0)
+    trainer = Trainer(make_model(), Regression(), make_loss(), config(STEPS, 3), out,
+                      stage="train_unit", params={"unit": {"width": 32}}, tracking_uri=uri,
+                      experiment="mowm-test", progress=False,
+                      eval_fn=lambda model, step: {"l1": 0.5}, eval_every=5)
+    trainer.fit()
+    return trainer
+
+
+def test_run_params_metrics_and_resume(tmp_path: Path, uri: str,
+                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    from mlflow import MlflowClient
+
+    calls = {"batch": 0}
+    real_log_batch = MlflowClient.log_batch
+
+    def counting(self: MlflowClient, *a: object, **kw: object) -> None:
+        calls["batch"] += 1
+        real_log_batch(self, *a, **kw)
+
+    def no_single(*a: object, **kw: object) -> None:
+        raise AssertionError("metrics must be sent with log_batch")
+
+    monkeypatch.setattr(MlflowClient, "log_batch", counting)
+    monkeypatch.setattr(MlflowClient, "log_metric", no_single)
+    _fit(tmp_path, uri)
+    assert 1 < calls["batch"] < STEPS  # batched, not one call per step or metric
+
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name("mowm-test")
+    assert exp is not None and exp.artifact_location.endswith("/mlruns/mowm-test")
+    (run,) = client.search_runs([exp.experiment_id])
+    assert run.info.run_name == "train_unit" and run.info.status == "FINISHED"
+    assert run.data.params["train.lr"] == "0.01" and run.data.params["unit.width"] == "32"
+    loss = client.get_metric_history(run.info.run_id, "train/loss")
+    assert sorted(m.step for m in loss) == list(range(1, STEPS + 1))
+    assert {"train/lr", "train/grad_norm", "train/noise", "train/steps_per_s", "val/l1"} <= set(
+        run.data.metrics)
+    assert [m.step for m in client.get_metric_history(run.info.run_id, "val/l1")] == [5, 10]
+    ckpt = Path(run.data.tags["mowm.checkpoint"])
+    assert ckpt == list_checkpoints(tmp_path / "checkpoints")[-1] and ckpt.is_dir()
+    assert run.data.tags["mowm.model"] == str(tmp_path / MODEL_FILE)
+    assert [a.path for a in client.list_artifacts(run.info.run_id)] == [TRAINER_FILE]
+
+    # resume: drop the final checkpoint and the model; the same run continues to equal weights
+    first = load_file(str(tmp_path / MODEL_FILE))
+    shutil.rmtree(ckpt)
+    (tmp_path / MODEL_FILE).unlink()
+    trainer = _fit(tmp_path, uri)
+    assert trainer._run_id == run.info.run_id
+    (again,) = client.search_runs([exp.experiment_id])
+    assert again.info.status == "FINISHED" and "mowm.resumed_from" in again.data.tags
+    second = load_file(str(tmp_path / MODEL_FILE))
+    assert all(torch.equal(first[k], second[k]) for k in first)
+
+
+def test_tracker_reopens_only_known_runs(uri: str) -> None:
+    t = Tracker("stage_x", uri=uri, experiment="mowm-test-2", run_id="0" * 32)
+    assert not t.resumed
+    t.log_metrics({"a": 1.0, "b": 2.0}, step=3)
+    t.finish()
+    again = Tracker("stage_x", uri=uri, experiment="mowm-test-2", run_id=t.run_id)
+    assert again.resumed and again.run_id == t.run_id
+    again.finish()
+    assert again.client.get_run(t.run_id).data.metrics == {"a": 1.0, "b": 2.0}
