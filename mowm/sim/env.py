@@ -50,7 +50,16 @@ class PlayTableEnv:
         self.cfg = config or EnvConfig()
         self.rng = np.random.default_rng(seed)
         self.pb = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self.static_cam = Camera(*static_view(), self.cfg.image_size)
+        self.reset()
+
+    # -- construction helpers ------------------------------------------------------------
+    def _build(self) -> None:
+        """(Re)build the world from scratch: every episode starts in a fresh simulation, so it
+        never depends on what the client simulated before (contact caches, solver warm starts,
+        which ``restoreState`` does not fully reset)."""
         pb = self.pb
+        pb.resetSimulation()
         pb.setPhysicsEngineParameter(fixedTimeStep=1.0 / PHYSICS_HZ, numSolverIterations=100,
                                      deterministicOverlappingPairs=1)
         pb.setGravity(0, 0, -9.81)
@@ -70,13 +79,10 @@ class PlayTableEnv:
         self.blocks = {}
         for spec in assets.BLOCKS:
             self.blocks[spec.name] = pb.loadURDF(assets.block_urdf(spec), (0, 0.4, 0.05))
-        self.static_cam = Camera(*static_view(), self.cfg.image_size)
         self.lights = {"lightbulb": 0, "led": 0}
         self._button_down = False
         self._set_friction()
-        self.reset()
 
-    # -- construction helpers ------------------------------------------------------------
     def _apply_texture(self) -> None:
         tex = assets.desk_texture(self.layout)
         if tex is not None:
@@ -96,6 +102,7 @@ class PlayTableEnv:
     def reset(self, robot_obs: np.ndarray | None = None, scene_obs: np.ndarray | None = None):
         """Reset to the given CALVIN ``robot_obs`` (15,) / ``scene_obs`` (24,), or the neutral
         robot and a default scene."""
+        self._build()
         self.robot.reset(robot_obs)
         if scene_obs is None:
             scene_obs = self.default_scene_obs()

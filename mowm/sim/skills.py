@@ -51,8 +51,12 @@ class Skills:
 
     def __init__(self, env):
         self.env = env
-        self.robot = env.robot
         self.pb = env.pb
+
+    @property
+    def robot(self):
+        """The env's robot (a reset rebuilds the world, and the robot with it)."""
+        return self.env.robot
 
     # -- primitives ------------------------------------------------------------------------
     def action_towards(self, pos, yaw: float, grip: int, speed: float = SPEED) -> np.ndarray:
