@@ -15,9 +15,9 @@ rule eval_expert:
         params=PARAMS,
         out=lambda wc: f"{RESULTS}/eval/expert_{wc.scene}",
     log:
-        "logs/eval_expert/{scene}.log",
+        f"logs/eval_expert/{PROFILE}_{{scene}}.log",
     benchmark:
-        "benchmarks/eval_expert/{scene}.tsv"
+        f"benchmarks/eval_expert/{PROFILE}_{{scene}}.tsv"
     conda:
         "../envs/mowm.yaml"
     threads: config["eval"]["workers"]
