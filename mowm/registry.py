@@ -28,7 +28,8 @@ class Registry(Generic[T]):
         try:
             return self._items[name]
         except KeyError:
-            raise KeyError(f"unknown {self.family} {name!r}; known: {', '.join(self.names())}") from None
+            known = ", ".join(self.names())
+            raise KeyError(f"unknown {self.family} {name!r}; known: {known}") from None
 
     def names(self) -> list[str]:
         return sorted(self._items)

@@ -46,8 +46,8 @@ def _obj_bounds(path: Path) -> tuple[list[float], list[float]]:
     for line in path.read_text().splitlines():
         if line.startswith("v "):
             xyz = [float(v) for v in line.split()[1:4]]
-            lo = [min(a, b) for a, b in zip(lo, xyz)]
-            hi = [max(a, b) for a, b in zip(hi, xyz)]
+            lo = [min(a, b) for a, b in zip(lo, xyz, strict=False)]
+            hi = [max(a, b) for a, b in zip(hi, xyz, strict=False)]
     return lo, hi
 
 
@@ -75,8 +75,8 @@ def panda_urdf(visual: str = "collision") -> str:
         if visual == "collision":
             return block.replace(mesh.group(1), str(coll))
         lo, hi = _obj_bounds(coll)
-        size = " ".join(f"{h - lo_:.4f}" for lo_, h in zip(lo, hi))
-        centre = " ".join(f"{(h + lo_) / 2:.4f}" for lo_, h in zip(lo, hi))
+        size = " ".join(f"{h - lo_:.4f}" for lo_, h in zip(lo, hi, strict=False))
+        centre = " ".join(f"{(h + lo_) / 2:.4f}" for lo_, h in zip(lo, hi, strict=False))
         rpy = re.search(r'<origin rpy="([^"]+)"', block)
         origin = f'<origin rpy="{rpy.group(1) if rpy else "0 0 0"}" xyz="{centre}"/>'
         geom = re.sub(r"<origin[^>]*/>", "", block)

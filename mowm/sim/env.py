@@ -9,7 +9,6 @@ Physics at 240 Hz, control at 30 Hz; deterministic for a given seed and action s
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,17 +145,19 @@ class PlayTableEnv:
             movable[name] = {"uid": uid, "current_pos": np.array(p), "current_orn": np.array(q),
                              "current_lin_vel": np.array(v), "current_ang_vel": np.array(w),
                              "contacts": tuple(pb.getContactPoints(bodyA=uid))}
-        doors = {n: {"uid": self.table, "joint_index": self.joints[n],
-                     "current_state": self._joint(n)} for n in DOORS}
+
+        def joint(n: str) -> dict:
+            return {"uid": self.table, "joint_index": self.joints[n],
+                    "current_state": self._joint(n)}
+
+        doors = {n: joint(n) for n in DOORS}
         scene_info = {
             "fixed_objects": {"table": {"uid": self.table, "links": dict(self.links),
                                         "contacts": tuple(pb.getContactPoints(bodyA=self.table))}},
             "movable_objects": movable,
             "doors": doors,
-            "buttons": {"base__button": {"uid": self.table, "joint_index": self.joints["base__button"],
-                                         "current_state": self._joint("base__button")}},
-            "switches": {"base__switch": {"uid": self.table, "joint_index": self.joints["base__switch"],
-                                          "current_state": self._joint("base__switch")}},
+            "buttons": {"base__button": joint("base__button")},
+            "switches": {"base__switch": joint("base__switch")},
             "lights": {n: {"uid": self.table, "logical_state": s} for n, s in self.lights.items()},
         }
         return {"robot_info": robot_info, "scene_info": scene_info}

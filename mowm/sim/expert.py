@@ -9,8 +9,8 @@ from collections.abc import Callable, Generator, Iterator
 
 import numpy as np
 
-from mowm.sim.skills import MAX_GRASP, YAW_CENTER, Actions, Skills, closing_yaw
 from mowm.sim.robot import wrap
+from mowm.sim.skills import MAX_GRASP, YAW_CENTER, Actions, Skills, closing_yaw
 
 COLOURS = ("red", "blue", "pink")
 HOLDING_TASKS = ("place_in_slider", "place_in_drawer", "stack_block")

@@ -2,7 +2,8 @@
 
 For every (scene, task), ``starts`` random valid starts: a random valid initial state (CALVIN's)
 among those that need the fewest set-up tasks, then, when the task is not yet feasible there,
-the shortest chain of other tasks that makes it feasible (found by breadth-first search over CALVIN's symbolic model and run by the expert:
+the shortest chain of other tasks that makes it feasible (found by breadth-first search over
+CALVIN's symbolic model and run by the expert:
 e.g. lift then place for ``place_in_slider``), then the task itself for up to ``ep_len`` steps,
 judged by the oracle. A start whose set-up fails is replaced by a new one and counted apart.
 """

@@ -57,7 +57,7 @@ class Panda:
         else:
             robot_obs = np.asarray(robot_obs, dtype=float)
             joints, width, grip = robot_obs[7:14], float(robot_obs[6]), int(robot_obs[14])
-        for j, q in zip(ARM_JOINTS, joints):
+        for j, q in zip(ARM_JOINTS, joints, strict=False):
             pb.resetJointState(self.uid, j, float(q))
         for j in FINGER_JOINTS:
             pb.resetJointState(self.uid, j, width / 2)
@@ -98,7 +98,8 @@ class Panda:
         else:
             a = np.asarray(action, dtype=float).reshape(-1)
             if a.shape != (7,):
-                raise ValueError(f"action must be 7-d relative or (pos, orn, gripper); got {a.shape}")
+                raise ValueError(
+                    f"action must be 7-d relative or (pos, orn, gripper); got {a.shape}")
             a = np.clip(a, -1.0, 1.0)
             pos = self.target_pos + a[:3] * MAX_REL_POS
             orn = wrap(self.target_orn + a[3:6] * MAX_REL_ORN)
@@ -108,7 +109,8 @@ class Panda:
         quat = self.pb.getQuaternionFromEuler(self.target_orn.tolist())
         joints = self.pb.calculateInverseKinematics(
             self.uid, TCP_LINK, self.target_pos.tolist(), quat,
-            lowerLimits=self.lower.tolist() + [0, 0], upperLimits=self.upper.tolist() + [0.04, 0.04],
+            lowerLimits=self.lower.tolist() + [0, 0],
+            upperLimits=self.upper.tolist() + [0.04, 0.04],
             jointRanges=(self.upper - self.lower).tolist() + [0.04, 0.04],
             restPoses=list(NEUTRAL_JOINTS) + [0.02, 0.02], maxNumIterations=50,
             residualThreshold=1e-4)

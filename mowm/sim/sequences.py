@@ -187,7 +187,8 @@ def apply_effect(state: Mapping[str, Any], effect: Mapping[str, Any]) -> State:
 def next_states(state: Mapping[str, Any], task: str) -> list[State]:
     """States reachable by ``task`` from ``state``, one per applicable branch."""
     branches = TASK_CONDITIONS[task]
-    return [apply_effect(state, b["effect"]) for b in branches if check_condition(state, b["condition"])]
+    return [apply_effect(state, b["effect"]) for b in branches
+            if check_condition(state, b["condition"])]
 
 
 def feasible_tasks(state: Mapping[str, Any]) -> list[str]:
@@ -209,7 +210,7 @@ def is_valid_initial_state(state: Mapping[str, Any]) -> bool:
 def valid_initial_states() -> list[State]:
     """All valid initial symbolic states (192), in CALVIN's enumeration order."""
     keys = list(INITIAL_VALUES)
-    states = (dict(zip(keys, vals)) for vals in product(*INITIAL_VALUES.values()))
+    states = (dict(zip(keys, vals, strict=False)) for vals in product(*INITIAL_VALUES.values()))
     return [s for s in states if is_valid_initial_state(s)]
 
 
@@ -255,7 +256,7 @@ def _key(state: Mapping[str, Any]) -> StateKey:
 @cache
 def _moves(key: StateKey) -> dict[str, StateKey]:
     """Feasible tasks from a state key, mapped to the successor state key."""
-    state = dict(zip(_KEYS, key))
+    state = dict(zip(_KEYS, key, strict=False))
     succ = {t: next_states(state, t) for t in TASK_NAMES}
     return {t: _key(n[0]) for t, n in succ.items() if len(n) == 1}
 
@@ -266,7 +267,8 @@ def _count(key: StateKey, used: int, length: int) -> int:
     if length == 0:
         return 1
     moves = _moves(key).items()
-    return sum(_count(k, used | _CAT_BIT[t], length - 1) for t, k in moves if not used & _CAT_BIT[t])
+    return sum(_count(k, used | _CAT_BIT[t], length - 1)
+               for t, k in moves if not used & _CAT_BIT[t])
 
 
 def count_chains(initial_state: Mapping[str, Any], chain_length: int = 5) -> int:
@@ -293,7 +295,8 @@ def sample_chain(
     chain: list[str] = []
     for left in range(chain_length, 0, -1):
         options = [(t, k) for t, k in _moves(key).items() if not used & _CAT_BIT[t]]
-        weights = np.array([_count(k, used | _CAT_BIT[t], left - 1) for t, k in options], dtype=float)
+        weights = np.array([_count(k, used | _CAT_BIT[t], left - 1) for t, k in options],
+                           dtype=float)
         task, key = options[int(rng.choice(len(options), p=weights / weights.sum()))]
         used |= _CAT_BIT[task]
         chain.append(task)

@@ -40,8 +40,8 @@ def scene_obs_for_state(state: Mapping[str, Any], lay: Layout,
     out = [slider, drawer, 0.0, switch, float(state["lightbulb"]), float(state["led"])]
     keys = ("red_block", "blue_block", "pink_block")
     on_table = [k for k in keys if state[k] == "table"]
-    spots = dict(zip(on_table, _table_spots(lay, len(on_table), rng)))
-    for key, spec in zip(keys, BLOCKS):
+    spots = dict(zip(on_table, _table_spots(lay, len(on_table), rng), strict=False))
+    for key, spec in zip(keys, BLOCKS, strict=False):
         h = spec.size[2]
         place = state[key]
         if place == "table":

@@ -45,7 +45,8 @@ def test_smoke_dag(workflow_copy: Callable[[], Path]) -> None:
     assert not (wf / "results" / "eval").exists()  # the default profile's results untouched
     assert res["num_sequences"] == smoke["eval"]["num_sequences"]
     assert 0.0 <= res["avg_len"] <= res["chain_length"]
-    assert f"avg_len: {res['avg_len']:.2f}" in _tail(wf / "logs" / "eval_expert" / f"{profile}_{scene}.log")
+    log = wf / "logs" / "eval_expert" / f"{profile}_{scene}.log"
+    assert f"avg_len: {res['avg_len']:.2f}" in _tail(log)
 
     # every rule that ran left its log and benchmark
     for rule, stem in (("generate_sim_data", profile), ("eval_expert", f"{profile}_{scene}")):
