@@ -42,12 +42,15 @@ class EnvConfig:
 
 
 class PlayTableEnv:
-    """One play-table scene in its own pybullet client."""
+    """One play-table scene in its own pybullet client.
+
+    ``seed`` is kept for calvin_env's signature: the env itself draws nothing at random (start
+    states come from the caller, e.g. :func:`mowm.sim.states.scene_obs_for_state`)."""
 
     def __init__(self, scene: str | Layout = "A", config: EnvConfig | None = None, seed: int = 0):
         self.layout = scene if isinstance(scene, Layout) else get_layout(scene)
         self.cfg = config or EnvConfig()
-        self.rng = np.random.default_rng(seed)
+        self.seed = seed
         self.pb = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self.static_cam = Camera(*static_view(), self.cfg.image_size)
         self.reset()
@@ -233,10 +236,4 @@ class PlayTableEnv:
         pb.changeVisualShape(self.table, self.links["light_link"], rgbaColor=bulb)
 
 
-def block_yaw(env: PlayTableEnv, name: str) -> float:
-    """Yaw of a block (rad)."""
-    _, q = env.pb.getBasePositionAndOrientation(env.blocks[name])
-    return float(env.pb.getEulerFromQuaternion(q)[2])
-
-
-__all__ = ["PlayTableEnv", "EnvConfig", "BLOCK_NAMES", "CONTROL_HZ", "PHYSICS_HZ", "block_yaw"]
+__all__ = ["PlayTableEnv", "EnvConfig", "BLOCK_NAMES", "CONTROL_HZ", "PHYSICS_HZ"]

@@ -5,7 +5,7 @@ emitting CALVIN relative actions. Plans re-grasp, re-approach or re-push when a 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Generator, Iterator
+from collections.abc import Callable, Generator
 
 import numpy as np
 
@@ -379,8 +379,3 @@ class Expert(Skills):
                 if d > best_d:
                     best, best_d = (float(x), float(y)), d
         return best
-
-
-def run_plan(plan: Generator[np.ndarray, None, bool]) -> Iterator[np.ndarray]:
-    """Iterate a plan's actions (the return value is dropped)."""
-    yield from plan
