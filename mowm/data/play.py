@@ -125,24 +125,13 @@ def choose_options(env: PlayTableEnv, state: dict[str, Any]) -> list[str]:
     return alive or posed
 
 
-def free_spot(env: PlayTableEnv, exclude: str) -> tuple[float, float]:
-    """The desk spot of the block region farthest from every other block."""
-    x0, x1, y0, y1 = env.layout.block_region
-    others = [np.array(env.pb.getBasePositionAndOrientation(uid)[0][:2])
-              for name, uid in env.blocks.items() if name != exclude]
-    grid = [(float(x), float(y)) for x in np.linspace(x0 + 0.03, x1 - 0.03, 9)
-            for y in np.linspace(y0, y1, 4)]
-    return max(grid, key=lambda p: min((np.linalg.norm(np.array(p) - o) for o in others),
-                                       default=0.0))
-
-
 def put_down(env: PlayTableEnv) -> Any:
     """Plan that sets a held block down on a free desk spot (unannotated play), or None."""
     expert = Expert(env)
     name = expert.held_block()
     if name is None:
         return None
-    return expert.place_held(free_spot(env, name), 0.0, None)
+    return expert.place_held(expert.free_spot(name), 0.0, None)
 
 
 def clean_action(action: np.ndarray) -> np.ndarray:

@@ -173,7 +173,7 @@ class Expert(Skills):
             return False
         if not (yield from self.pick(top, lift=0.1)):
             return False
-        spot = self._free_spot(exclude=top)
+        spot = self.free_spot(exclude=top)
         yield from self.place_held(spot, 0.0, None)
         return True
 
@@ -369,7 +369,8 @@ class Expert(Skills):
         prefs = [n for n in ("block_red", "block_pink", "block_blue") if n != held]
         return next((n for n in prefs if self._on_table(n)), None)
 
-    def _free_spot(self, exclude: str) -> tuple[float, float]:
+    def free_spot(self, exclude: str) -> tuple[float, float]:
+        """The desk spot of the block region farthest from every other block."""
         x0, x1, y0, y1 = self.env.layout.block_region
         others = [self.block_pose(n)[0][:2] for n in self.env.blocks if n != exclude]
         best, best_d = (0.0, (y0 + y1) / 2), -1.0
