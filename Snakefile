@@ -58,5 +58,6 @@ include: "workflow/rules/eval.smk"
 rule all:
     input:
         config["data"]["root"],
+        f"{config['clips']['root']}/{PROFILE}",
         f"{RESULTS}/eval/expert_{config['eval']['scene']}/results.json",
     default_target: True

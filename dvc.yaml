@@ -22,6 +22,21 @@ stages:
     outs:
       - ${data.root}
 
+  preprocess_clips:
+    cmd: mowm preprocess --no-progress --params params.yaml
+    deps:
+      - ${data.root}
+      - mowm/data/clips.py
+      - mowm/data/preprocess.py
+      - mowm/data/calvin.py
+      - mowm/data/safe_npy.py
+    params:
+      - base.profile
+      - data.root
+      - clips
+    outs:
+      - ${clips.root}/${base.profile}
+
   eval_expert:
     cmd: mowm eval --policy expert --scene ${eval.scene} --out results/eval/expert_${eval.scene} --params params.yaml
     deps:

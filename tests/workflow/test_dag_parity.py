@@ -23,6 +23,7 @@ class Step:
     params_files: list[str] = field(default_factory=list)
     outputs: set[str] = field(default_factory=set)
     code: set[str] = field(default_factory=set)
+    deps: list = field(default_factory=list)  # DVC's non-params deps, before the code split
 
 
 def split_command(cmd: str) -> tuple[list[str], list[str]]:
@@ -73,6 +74,9 @@ def snakemake_steps(*extra: str) -> dict[str, Step]:
         elif line.startswith("Shell command: "):
             cur.argv, cur.params_files = split_command(line.removeprefix("Shell command: "))
             cur.code = {f for f in inputs if f not in cur.params_files}
+    made = set().union(*(s.outputs for s in steps.values())) if steps else set()
+    for step in steps.values():  # what another rule makes is data, not code
+        step.code -= made
     return steps
 
 
@@ -87,12 +91,16 @@ def dvc_steps() -> tuple[dict[str, Step], dict[str, list[str]]]:
             argv, params = split_command(st.cmd)
             step = Step(st.name, argv, params, {str(o.def_path) for o in st.outs})
             keys[st.name] = []
+            step.deps = [d for d in st.deps if not hasattr(d, "params")]
             for dep in st.deps:
                 if hasattr(dep, "params"):
                     keys[st.name] += list(dep.params or [])
-                else:
-                    step.code |= _files(ROOT / str(dep.def_path))
             steps[st.name] = step
+    made = set().union(*(s.outputs for s in steps.values()))
+    for step in steps.values():  # what another stage makes is data, not code
+        for dep in step.deps:
+            if str(dep.def_path) not in made:
+                step.code |= _files(ROOT / str(dep.def_path))
     return steps, keys
 
 

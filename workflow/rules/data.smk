@@ -23,3 +23,28 @@ if PROFILE != "paper":
         threads: config["data"]["workers"]
         shell:
             "mowm generate-sim-data {params.params} > {log} 2>&1"
+
+
+# Clips with aligned temporal sampling (paper 3.1): what both world models and the policy read.
+rule preprocess_clips:
+    input:
+        data=config["data"]["root"],
+        code=[
+            "mowm/data/clips.py",
+            "mowm/data/preprocess.py",
+            "mowm/data/calvin.py",
+            "mowm/data/safe_npy.py",
+        ],
+        params=PARAMS_FILES,
+    output:
+        directory(f"{config['clips']['root']}/{PROFILE}"),
+    params:
+        params=PARAMS,
+    log:
+        f"logs/preprocess_clips/{PROFILE}.log",
+    benchmark:
+        f"benchmarks/preprocess_clips/{PROFILE}.tsv"
+    conda:
+        "../envs/mowm.yaml"
+    shell:
+        "mowm preprocess --no-progress {params.params} > {log} 2>&1"
