@@ -158,7 +158,9 @@ def run(args: argparse.Namespace, params: Params) -> int:
     tmp.write_text(f"# Expert success per task and scene\n\n{table}\n\n"
                    f"{time.time() - t0:.0f} s, `mowm sim report`\n")
     tmp.replace(out)
-    (out.with_suffix(".json")).write_text(json.dumps(rows, indent=1))
+    rows_tmp = out.with_suffix(".json.tmp")
+    rows_tmp.write_text(json.dumps(rows, indent=1))
+    rows_tmp.replace(out.with_suffix(".json"))
     print(table)
     return 0
 
