@@ -17,7 +17,6 @@ the final observation and a "hold still" action, so every end frame exists.
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from mowm.data.calvin import CalvinWriter
+from mowm.provenance import sources_digest
 from mowm.sim.env import EnvConfig, PlayTableEnv
 from mowm.sim.expert import Expert
 from mowm.sim.language import eval_annotation, train_annotation
@@ -83,17 +83,7 @@ class EpisodeConfig:
                          robot_visual=self.robot_visual, render=render)
 
 
-def _code_version() -> str:
-    """Digest of the sources that determine an episode (``mowm/sim/*.py``, this module)."""
-    here = Path(__file__).resolve()
-    files = sorted((here.parent.parent / "sim").glob("*.py")) + [here]
-    digest = hashlib.sha256()
-    for f in files:
-        digest.update(f.name.encode() + b"\0" + f.read_bytes())
-    return digest.hexdigest()[:16]
-
-
-CODE_VERSION = _code_version()
+CODE_VERSION = sources_digest(["sim/*.py", Path(__file__).resolve()])
 """The sources' digest when this process imported them (part of a job's fingerprint)."""
 
 

@@ -17,7 +17,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-HEADER_KEYS = ("policy", "scene", "sequences", "ep_len", "chain_length")
+HEADER_KEYS = ("policy", "scene", "sequences", "ep_len", "chain_length", "code")
 FILE_MODE = 0o644  # mkstemp's files are 0600
 
 
@@ -80,7 +80,7 @@ class ResultsLog:
 
     def __init__(self, path: str | os.PathLike[str], header: Mapping[str, Any]):
         self.path = Path(path)
-        self.header = {"kind": "header", **{k: header[k] for k in HEADER_KEYS}}
+        self.header = {"kind": "header", **{k: header.get(k) for k in HEADER_KEYS}}
         self.chains: dict[int, dict] = {}
         self._fh: IO[str] | None = None
         self._lock: IO[str] | None = None

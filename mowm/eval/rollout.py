@@ -29,6 +29,7 @@ from mowm.eval.chains import SEQUENCES_DIR, Chain, get_chains
 from mowm.eval.policy import POLICIES
 from mowm.eval.results import ResultsLog, atomic_write_json, summarize, summary_lines
 from mowm.eval.worker import ChainRunner, WorkerSpec, init_worker, run_chain
+from mowm.provenance import sources_digest
 
 MP_CONTEXT = "spawn"
 
@@ -96,8 +97,11 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
     out = Path(out) if out is not None else default_out(policy, scene)
     factory = POLICIES.get(policy)
     seq_path, chains = get_chains(scene, num, ev.sequences_seed, ev.chain_length, sequences_dir)
+    # the simulator, the evaluator and the policy's own module decide a chain's outcome
+    policy_file = sys.modules[factory.__module__].__file__
+    code = sources_digest(["sim/*.py", "eval/*.py", *([policy_file] if policy_file else [])])
     header = {"policy": policy, "scene": scene, "sequences": str(seq_path),
-              "ep_len": ev.ep_len, "chain_length": ev.chain_length}
+              "ep_len": ev.ep_len, "chain_length": ev.chain_length, "code": code}
     spec = WorkerSpec(params=params, policy=policy, policy_module=factory.__module__,
                       scene=scene, ep_len=ev.ep_len, seed=ev.sequences_seed, videos=ev.videos,
                       video_size=ev.video_size, video_dir=str(out / "videos"))

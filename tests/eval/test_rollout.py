@@ -21,7 +21,7 @@ from mowm.eval.rollout import evaluate
 from mowm.sim.sequences import sample_sequences
 
 HEADER = {"policy": "expert", "scene": "D", "sequences": "s.json", "ep_len": 10,
-          "chain_length": 2}
+          "chain_length": 2, "code": "0123456789abcdef"}
 
 
 def _params(**eval_kw: object) -> Params:
@@ -111,7 +111,7 @@ def test_mismatched_metadata_is_refused(tmp_path: Path) -> None:
         log.append(_chain(0))
     before = path.read_text()
     for key, value in (("policy", "mowm"), ("ep_len", 360), ("sequences", "other.json"),
-                       ("scene", "A")):
+                       ("scene", "A"), ("code", "fedcba9876543210")):
         with pytest.raises(ResultsMismatch, match=key):
             ResultsLog(path, {**HEADER, key: value})
     assert path.read_text() == before
