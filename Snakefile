@@ -52,6 +52,8 @@ wildcard_constraints:
 
 
 include: "workflow/rules/data.smk"
+include: "workflow/rules/encoders.smk"
+include: "workflow/rules/world_models.smk"
 include: "workflow/rules/eval.smk"
 
 
@@ -60,4 +62,5 @@ rule all:
         config["data"]["root"],
         f"{config['clips']['root']}/{PROFILE}",
         f"{RESULTS}/eval/expert_{config['eval']['scene']}/results.json",
+        LATENT_DECODER,
     default_target: True

@@ -37,6 +37,93 @@ stages:
     outs:
       - ${clips.root}/${base.profile}
 
+  embed_text:
+    cmd: mowm embed-text --params params.yaml
+    deps:
+      - ${clips.root}/${base.profile}
+      - mowm/encoders/text.py
+      - mowm/encoders/embed.py
+    params:
+      - base.profile
+      - clips.root
+      - text
+    outs:
+      - ${text.root}/${base.profile}/text_embeddings.npz
+
+  pretrain_encoder:
+    cmd: mowm pretrain-encoder --no-progress --params params.yaml
+    deps:
+      - ${clips.root}/${base.profile}
+      - mowm/encoders/vjepa.py
+      - mowm/encoders/jepa.py
+      - mowm/encoders/probe.py
+      - mowm/encoders/pretrain.py
+    params:
+      - base.seed
+      - base.profile
+      - clips.root
+      - encoder
+      - tokens.grid
+      - pretrain_encoder
+    outs:
+      - ${pretrain_encoder.out}/${base.profile}
+    metrics:
+      - ${pretrain_encoder.out}/${base.profile}/probe.json:
+          cache: false
+
+  cache_tokens:
+    cmd: mowm cache-tokens --no-progress --params params.yaml
+    deps:
+      - ${clips.root}/${base.profile}
+      - ${pretrain_encoder.out}/${base.profile}
+      - mowm/encoders/vjepa.py
+      - mowm/encoders/cache.py
+    params:
+      - base.profile
+      - clips.root
+      - encoder.pretrained
+      - tokens
+    outs:
+      - ${tokens.root}/${base.profile}
+
+  train_latent_wm:
+    cmd: mowm train-latent-wm --no-progress --params params.yaml
+    deps:
+      - ${tokens.root}/${base.profile}
+      - ${text.root}/${base.profile}/text_embeddings.npz
+      - mowm/world_models/latent.py
+      - mowm/world_models/latent_data.py
+      - mowm/world_models/train_latent.py
+    params:
+      - base.seed
+      - base.profile
+      - clips.root
+      - latent_wm
+    outs:
+      - ${latent_wm.out}/${base.profile}
+    metrics:
+      - ${latent_wm.out}/${base.profile}/metrics.json:
+          cache: false
+
+  train_latent_decoder:
+    cmd: mowm train-latent-decoder --no-progress --params params.yaml
+    deps:
+      - ${tokens.root}/${base.profile}
+      - ${text.root}/${base.profile}/text_embeddings.npz
+      - ${latent_wm.out}/${base.profile}
+      - mowm/world_models/latent_decoder.py
+      - mowm/world_models/train_decoder.py
+    params:
+      - base.seed
+      - base.profile
+      - clips.root
+      - latent_decoder
+    outs:
+      - ${latent_decoder.out}/${base.profile}
+    metrics:
+      - ${latent_decoder.out}/${base.profile}/metrics.json:
+          cache: false
+
   eval_expert:
     cmd: mowm eval --policy expert --scene ${eval.scene} --out results/eval/expert_${eval.scene} --params params.yaml
     deps:

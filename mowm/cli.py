@@ -15,6 +15,11 @@ from mowm.config import ParamsError, load_params
 COMMAND_MODULES = (
     "mowm.data.generate",
     "mowm.data.preprocess",
+    "mowm.encoders.embed",
+    "mowm.encoders.pretrain",
+    "mowm.encoders.cache",
+    "mowm.world_models.train_latent",
+    "mowm.world_models.train_decoder",
     "mowm.sim.report",
     "mowm.eval.rollout",
     "mowm.bench",

@@ -116,6 +116,130 @@ class ClipsConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class TrackingConfig:
+    """MLflow: ``uri`` null means ``MLFLOW_TRACKING_URI``, else ``sqlite:///<project>/mlflow.db``."""
+
+    uri: str | None = None
+    experiment: str = "mowm"
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainSection:
+    """Optimisation keys every training stage shares (see :class:`mowm.train.TrainConfig`)."""
+
+    steps: int = 100
+    batch_size: int = 16
+    lr: float = 1e-4
+    final_lr: float = 0.0
+    warmup: int = 0
+    weight_decay: float = 0.05
+    final_weight_decay: float | None = None
+    grad_clip: float = 1.0
+    checkpoint_every: int = 100
+    log_every: int = 10
+    num_workers: int = 0
+    out: str = "models"  # the stage's model goes to <out>/<base.profile>/
+
+    def __post_init__(self) -> None:
+        if self.steps < 1 or self.batch_size < 1:
+            raise ParamsError(f"{type(self).__name__}: steps and batch_size must be >= 1")
+        if not 0 <= self.warmup <= self.steps:
+            raise ParamsError(f"{type(self).__name__}: warmup {self.warmup} must be in "
+                              f"0..steps ({self.steps})")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TextConfig:
+    """Instruction encoder: per-token features [N_c, D_text] and a pooled embedding."""
+
+    encoder: str = "minilm"  # minilm (bundled, offline) | clip (local dir in ``path``)
+    path: str | None = None
+    max_tokens: int = 16  # N_c: token features are padded / truncated to this length
+    root: str = "data/text"  # <root>/<base.profile>/text_embeddings.npz
+
+    def __post_init__(self) -> None:
+        if self.encoder not in ("minilm", "clip"):
+            raise ParamsError(f"text.encoder: {self.encoder!r} is not minilm|clip")
+        if self.encoder == "clip" and not self.path:
+            raise ParamsError("text.path: the clip encoder needs a local model directory")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EncoderConfig:
+    """V-JEPA 2 (transformers ``VJEPA2Model``): a local pretrained dir, or a small config that
+    ``pretrain_encoder`` trains with the JEPA objective (crop size = ``clips.image_size``)."""
+
+    pretrained: str | None = None
+    patch_size: int = 8
+    tubelet_size: int = 2
+    hidden_size: int = 192
+    num_hidden_layers: int = 6
+    num_attention_heads: int = 4
+    mlp_ratio: float = 4.0
+    pred_hidden_size: int = 96
+    pred_num_hidden_layers: int = 3
+    pred_num_attention_heads: int = 4
+
+
+@dataclass(frozen=True, kw_only=True)
+class PretrainEncoderConfig(TrainSection):
+    """JEPA pre-training of the small encoder: a context encoder on the visible tokens, an EMA
+    target encoder on all of them, the predictor regressing masked targets with L1."""
+
+    out: str = "models/pretrain_encoder"
+    mask_ratio: float = 0.6  # fraction of tokens the context encoder does not see
+    mask_blocks: int = 2  # masked regions are the union of this many random rectangles
+    ema_start: float = 0.996
+    ema_end: float = 1.0
+    probe_frames: int = 2000  # frames of the linear probe (split 80/20 train/held-out)
+    probe_ridge: float = 1.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0.0 < self.mask_ratio < 1.0:
+            raise ParamsError(f"pretrain_encoder.mask_ratio: {self.mask_ratio} not in (0, 1)")
+        if not 0.0 <= self.ema_start <= self.ema_end <= 1.0:
+            raise ParamsError("pretrain_encoder.ema_start/ema_end: need 0 <= start <= end <= 1")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TokensConfig:
+    """``cache_tokens``: frozen-encoder tokens of every clip frame, fp16, memory-mapped.
+
+    ``grid`` is the token grid (h = w) of the latent world model, the fusion and the pixel
+    features; the encoder's patch grid is average-pooled to it (null: keep the patch grid).
+    """
+
+    root: str = "data/tokens"  # <root>/<base.profile>/<split>/
+    grid: int | None = 4
+    batch_size: int = 64
+
+
+@dataclass(frozen=True, kw_only=True)
+class LatentWMConfig(TrainSection):
+    """The latent world model F (eq. 2): attention + SwiGLU blocks, block-causal over frames."""
+
+    out: str = "models/latent_wm"
+    width: int = 192
+    depth: int = 4
+    heads: int = 4
+    ffn_mult: float = 2.67  # SwiGLU hidden = ffn_mult * width
+    dropout: float = 0.0
+    eval_every: int = 100
+    eval_clips: int = 256  # validation clips of the val / rollout metrics
+
+
+@dataclass(frozen=True, kw_only=True)
+class LatentDecoderConfig(TrainSection):
+    """Visualisation decoder (section 4.3): upsampling modules of transposed conv + BN + ReLU
+    and an output conv, trained with MSE from frozen tokens to the frame."""
+
+    out: str = "models/latent_decoder"
+    channels: tuple[int, ...] = (128, 64, 32, 16)  # one upsampling module (x2) per entry
+    strip_clips: int = 4  # clips of scene D in the PNG strip
+
+
+@dataclass(frozen=True, kw_only=True)
 class Params:
     base: BaseConfig = field(default_factory=BaseConfig)
     sim: SimConfig = field(default_factory=SimConfig)
@@ -123,6 +247,24 @@ class Params:
     eval: EvalConfig = field(default_factory=EvalConfig)
     sim_report: SimReportConfig = field(default_factory=SimReportConfig)
     clips: ClipsConfig = field(default_factory=ClipsConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    text: TextConfig = field(default_factory=TextConfig)
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    pretrain_encoder: PretrainEncoderConfig = field(default_factory=PretrainEncoderConfig)
+    tokens: TokensConfig = field(default_factory=TokensConfig)
+    latent_wm: LatentWMConfig = field(default_factory=LatentWMConfig)
+    latent_decoder: LatentDecoderConfig = field(default_factory=LatentDecoderConfig)
+
+    def __post_init__(self) -> None:
+        size = self.clips.image_size
+        if self.encoder.pretrained is None and size % self.encoder.patch_size:
+            raise ParamsError(f"encoder.patch_size: {self.encoder.patch_size} does not divide "
+                              f"clips.image_size {size}")
+        native = size // self.encoder.patch_size
+        if self.tokens.grid is not None and self.encoder.pretrained is None and (
+                self.tokens.grid > native or native % self.tokens.grid):
+            raise ParamsError(f"tokens.grid: {self.tokens.grid} must divide the encoder's patch "
+                              f"grid {native} (clips.image_size / encoder.patch_size)")
 
 
 def _merge(a: dict, b: dict) -> dict:

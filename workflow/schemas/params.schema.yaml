@@ -57,3 +57,101 @@ properties:
       stride: {type: integer, minimum: 1}
       image_size: {type: integer, minimum: 16, maximum: 512}
       chunk: {type: [integer, "null"], minimum: 1}
+  tracking:
+    type: object
+    additionalProperties: false
+    properties:
+      uri: {type: [string, "null"]}
+      experiment: {type: string}
+  text:
+    type: object
+    additionalProperties: false
+    properties:
+      encoder: {type: string, enum: [minilm, clip]}
+      path: {type: [string, "null"]}
+      max_tokens: {type: integer, minimum: 1}
+      root: {type: string}
+  encoder:
+    type: object
+    additionalProperties: false
+    properties:
+      pretrained: {type: [string, "null"]}
+      patch_size: {type: integer, minimum: 1}
+      tubelet_size: {type: integer, minimum: 1}
+      hidden_size: {type: integer, minimum: 8}
+      num_hidden_layers: {type: integer, minimum: 1}
+      num_attention_heads: {type: integer, minimum: 1}
+      mlp_ratio: {type: number, exclusiveMinimum: 0}
+      pred_hidden_size: {type: integer, minimum: 8}
+      pred_num_hidden_layers: {type: integer, minimum: 1}
+      pred_num_attention_heads: {type: integer, minimum: 1}
+  pretrain_encoder:
+    type: object
+    additionalProperties: false
+    properties:
+      steps: {type: integer, minimum: 1}
+      batch_size: {type: integer, minimum: 1}
+      lr: {type: number, exclusiveMinimum: 0}
+      final_lr: {type: number, minimum: 0}
+      warmup: {type: integer, minimum: 0}
+      weight_decay: {type: number, minimum: 0}
+      final_weight_decay: {type: [number, "null"], minimum: 0}
+      grad_clip: {type: number}
+      checkpoint_every: {type: integer, minimum: 1}
+      log_every: {type: integer, minimum: 1}
+      num_workers: {type: integer, minimum: 0}
+      out: {type: string}
+      mask_ratio: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      mask_blocks: {type: integer, minimum: 1}
+      ema_start: {type: number, minimum: 0, maximum: 1}
+      ema_end: {type: number, minimum: 0, maximum: 1}
+      probe_frames: {type: integer, minimum: 10}
+      probe_ridge: {type: number, minimum: 0}
+  tokens:
+    type: object
+    additionalProperties: false
+    properties:
+      root: {type: string}
+      grid: {type: [integer, "null"], minimum: 1}
+      batch_size: {type: integer, minimum: 1}
+  latent_wm:
+    type: object
+    additionalProperties: false
+    properties:
+      steps: {type: integer, minimum: 1}
+      batch_size: {type: integer, minimum: 1}
+      lr: {type: number, exclusiveMinimum: 0}
+      final_lr: {type: number, minimum: 0}
+      warmup: {type: integer, minimum: 0}
+      weight_decay: {type: number, minimum: 0}
+      final_weight_decay: {type: [number, "null"], minimum: 0}
+      grad_clip: {type: number}
+      checkpoint_every: {type: integer, minimum: 1}
+      log_every: {type: integer, minimum: 1}
+      num_workers: {type: integer, minimum: 0}
+      out: {type: string}
+      width: {type: integer, minimum: 8}
+      depth: {type: integer, minimum: 1}
+      heads: {type: integer, minimum: 1}
+      ffn_mult: {type: number, exclusiveMinimum: 0}
+      dropout: {type: number, minimum: 0, maximum: 1}
+      eval_every: {type: integer, minimum: 0}
+      eval_clips: {type: integer, minimum: 1}
+  latent_decoder:
+    type: object
+    additionalProperties: false
+    properties:
+      steps: {type: integer, minimum: 1}
+      batch_size: {type: integer, minimum: 1}
+      lr: {type: number, exclusiveMinimum: 0}
+      final_lr: {type: number, minimum: 0}
+      warmup: {type: integer, minimum: 0}
+      weight_decay: {type: number, minimum: 0}
+      final_weight_decay: {type: [number, "null"], minimum: 0}
+      grad_clip: {type: number}
+      checkpoint_every: {type: integer, minimum: 1}
+      log_every: {type: integer, minimum: 1}
+      num_workers: {type: integer, minimum: 0}
+      out: {type: string}
+      channels: {type: array, items: {type: integer, minimum: 1}, minItems: 1}
+      strip_clips: {type: integer, minimum: 1}

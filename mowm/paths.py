@@ -1,0 +1,57 @@
+"""Where each stage's artifacts live (one place, so rules, stages and readers agree).
+
+Every stage writes under ``<root>/<base.profile>/`` so the smoke profile never replaces the
+default's artifacts. Checkpoints of a training stage live in ``checkpoints/<stage>/<profile>``,
+outside the stage's declared output: Snakemake and DVC delete a stage's outputs before they
+rerun it, and a killed run must find its checkpoints to resume.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mowm.config import Params, TrainSection
+
+SPLITS = ("training", "validation")  # CALVIN's split names; validation is the unseen scene
+CHECKPOINTS = Path("checkpoints")
+
+
+def clips_split(params: Params, split: str) -> Path:
+    """``<clips.root>/<profile>/<split>``: what :class:`mowm.data.clips.ClipDataset` reads."""
+    return Path(params.clips.root) / params.base.profile / split
+
+
+def text_file(params: Params) -> Path:
+    """``<text.root>/<profile>/text_embeddings.npz`` (``mowm embed-text``)."""
+    return Path(params.text.root) / params.base.profile / "text_embeddings.npz"
+
+
+def tokens_root(params: Params) -> Path:
+    """``<tokens.root>/<profile>`` (``mowm cache-tokens``; one subdirectory per split)."""
+    return Path(params.tokens.root) / params.base.profile
+
+
+def tokens_split(params: Params, split: str) -> Path:
+    return tokens_root(params) / split
+
+
+def model_dir(section: TrainSection, params: Params) -> Path:
+    """``<section.out>/<profile>``: a training stage's final model and metrics."""
+    return Path(section.out) / params.base.profile
+
+
+def ckpt_dir(stage: str, params: Params) -> Path:
+    """``checkpoints/<stage>/<profile>``: a training stage's resumable checkpoints."""
+    return CHECKPOINTS / stage / params.base.profile
+
+
+def encoder_dir(params: Params) -> Path:
+    """The frozen V-JEPA 2 encoder (``VJEPA2Model.from_pretrained`` directory): the local
+    checkpoint named by ``encoder.pretrained``, else the one ``pretrain_encoder`` wrote."""
+    if params.encoder.pretrained:
+        return Path(params.encoder.pretrained)
+    return model_dir(params.pretrain_encoder, params) / "encoder"
+
+
+__all__ = ["CHECKPOINTS", "SPLITS", "ckpt_dir", "clips_split", "encoder_dir", "model_dir",
+           "text_file", "tokens_root", "tokens_split"]

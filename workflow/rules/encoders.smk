@@ -1,0 +1,75 @@
+# Encoders (paper 3.1): the instruction text cache, the V-JEPA 2 encoder (pre-trained here with
+# the JEPA objective in the default and smoke profiles; a frozen local checkpoint in the paper
+# profile) and the frozen tokens of every clip frame.
+
+CLIPS = f"{config['clips']['root']}/{PROFILE}"
+TEXT = f"{config['text']['root']}/{PROFILE}/text_embeddings.npz"
+TOKENS = f"{config['tokens']['root']}/{PROFILE}"
+ENCODER_MODEL = f"{config['pretrain_encoder']['out']}/{PROFILE}"
+# the directory cache_tokens loads with from_pretrained
+ENCODER = config["encoder"]["pretrained"] or f"{ENCODER_MODEL}/encoder"
+
+
+rule embed_text:
+    input:
+        clips=CLIPS,
+        code=["mowm/encoders/text.py", "mowm/encoders/embed.py"],
+        params=PARAMS_FILES,
+    output:
+        TEXT,
+    params:
+        params=PARAMS,
+    log:
+        f"logs/embed_text/{PROFILE}.log",
+    conda:
+        "../envs/mowm.yaml"
+    shell:
+        "mowm embed-text {params.params} > {log} 2>&1"
+
+
+if not config["encoder"]["pretrained"]:
+
+    rule pretrain_encoder:
+        input:
+            clips=CLIPS,
+            code=[
+                "mowm/encoders/vjepa.py",
+                "mowm/encoders/jepa.py",
+                "mowm/encoders/probe.py",
+                "mowm/encoders/pretrain.py",
+            ],
+            params=PARAMS_FILES,
+        output:
+            directory(ENCODER_MODEL),
+        params:
+            params=PARAMS,
+        log:
+            f"logs/pretrain_encoder/{PROFILE}.log",
+        benchmark:
+            f"benchmarks/pretrain_encoder/{PROFILE}.tsv"
+        conda:
+            "../envs/mowm.yaml"
+        threads: workflow.cores
+        shell:
+            "mowm pretrain-encoder --no-progress {params.params} > {log} 2>&1"
+
+
+rule cache_tokens:
+    input:
+        clips=CLIPS,
+        encoder=ENCODER_MODEL if not config["encoder"]["pretrained"] else ENCODER,
+        code=["mowm/encoders/vjepa.py", "mowm/encoders/cache.py"],
+        params=PARAMS_FILES,
+    output:
+        directory(TOKENS),
+    params:
+        params=PARAMS,
+    log:
+        f"logs/cache_tokens/{PROFILE}.log",
+    benchmark:
+        f"benchmarks/cache_tokens/{PROFILE}.tsv"
+    conda:
+        "../envs/mowm.yaml"
+    threads: workflow.cores
+    shell:
+        "mowm cache-tokens --no-progress {params.params} > {log} 2>&1"

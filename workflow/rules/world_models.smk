@@ -1,0 +1,55 @@
+# World models (paper 3.1): the latent world model F (eq. 2) on the cached V-JEPA 2 tokens, and
+# its visualisation decoder (paper 4.3).
+
+LATENT_WM = f"{config['latent_wm']['out']}/{PROFILE}"
+LATENT_DECODER = f"{config['latent_decoder']['out']}/{PROFILE}"
+
+
+rule train_latent_wm:
+    input:
+        tokens=TOKENS,
+        text=TEXT,
+        code=[
+            "mowm/world_models/latent.py",
+            "mowm/world_models/latent_data.py",
+            "mowm/world_models/train_latent.py",
+        ],
+        params=PARAMS_FILES,
+    output:
+        directory(LATENT_WM),
+    params:
+        params=PARAMS,
+    log:
+        f"logs/train_latent_wm/{PROFILE}.log",
+    benchmark:
+        f"benchmarks/train_latent_wm/{PROFILE}.tsv"
+    conda:
+        "../envs/mowm.yaml"
+    threads: workflow.cores
+    shell:
+        "mowm train-latent-wm --no-progress {params.params} > {log} 2>&1"
+
+
+rule train_latent_decoder:
+    input:
+        tokens=TOKENS,
+        text=TEXT,
+        latent_wm=LATENT_WM,
+        code=[
+            "mowm/world_models/latent_decoder.py",
+            "mowm/world_models/train_decoder.py",
+        ],
+        params=PARAMS_FILES,
+    output:
+        directory(LATENT_DECODER),
+    params:
+        params=PARAMS,
+    log:
+        f"logs/train_latent_decoder/{PROFILE}.log",
+    benchmark:
+        f"benchmarks/train_latent_decoder/{PROFILE}.tsv"
+    conda:
+        "../envs/mowm.yaml"
+    threads: workflow.cores
+    shell:
+        "mowm train-latent-decoder --no-progress {params.params} > {log} 2>&1"
