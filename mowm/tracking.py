@@ -1,7 +1,8 @@
 """MLflow helpers: one run per stage, params, batched per-step metrics, tags and artifacts.
 
 The tracking URI is the explicit argument, else ``MLFLOW_TRACKING_URI``, else
-``sqlite:///<project>/mlflow.db`` (MLflow 3 refuses the old ``./mlruns`` file store as a
+``sqlite:///<working dir>/mlflow.db`` (the project root where Snakemake and DVC run the
+stages, also when mowm is installed elsewhere; MLflow 3 refuses the old ``./mlruns`` file store as a
 tracking backend). For a sqlite store the experiment's artifacts go next to the database in
 ``mlruns/<experiment>/``, whatever the working directory. Metrics are buffered and sent with
 ``log_batch`` (one call per flush: 1000 single ``log_metric`` calls take 7.6 s here, one
@@ -16,8 +17,6 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from mowm.config import ROOT
-
 DEFAULT_EXPERIMENT = "mowm"
 MAX_METRICS_PER_BATCH = 1000  # MLflow's log_batch limits
 MAX_PARAMS_PER_BATCH = 100
@@ -25,13 +24,14 @@ MAX_PARAM_LENGTH = 6000
 
 
 def tracking_uri(uri: str | None = None) -> str:
-    """``uri``, else ``$MLFLOW_TRACKING_URI``, else the project's sqlite database."""
+    """``uri`` (params ``tracking.uri``), else ``$MLFLOW_TRACKING_URI``, else the sqlite
+    database ``mlflow.db`` of the working directory."""
     if uri:
         return uri
     env = os.environ.get("MLFLOW_TRACKING_URI")
     if env:
         return env
-    return f"sqlite:///{ROOT / 'mlflow.db'}"
+    return f"sqlite:///{Path.cwd().resolve() / 'mlflow.db'}"
 
 
 def artifact_location(uri: str, experiment: str) -> str | None:

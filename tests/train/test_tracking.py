@@ -30,6 +30,7 @@ def uri(tmp_path_factory: pytest.TempPathFactory) -> str:
 
 def test_tracking_uri_precedence(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    monkeypatch.chdir(ROOT)
     assert tracking_uri() == f"sqlite:///{ROOT / 'mlflow.db'}"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", "sqlite:///env.db")
     assert tracking_uri() == "sqlite:///env.db"
