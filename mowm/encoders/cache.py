@@ -85,7 +85,7 @@ def write_split(out: Path, frames: np.ndarray, encode: Any, *, grid: int, encode
     with torch.no_grad():
         for i in tqdm(range(0, len(frames), batch_size), desc=f"tokens {out.name}",
                       disable=not progress, unit="batch"):
-            x = torch.from_numpy(np.ascontiguousarray(frames[i:i + batch_size]))
+            x = torch.from_numpy(np.array(frames[i:i + batch_size]))  # a writable copy
             tok = encode(x.permute(0, 3, 1, 2).float().div_(255.0)).to(torch.float16).numpy()
             if arr is None:
                 arr = np.lib.format.open_memmap(out / TOKENS_FILE, mode="w+", dtype=np.float16,

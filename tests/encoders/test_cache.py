@@ -55,3 +55,41 @@ def test_missing_or_broken_cache_names_the_path(tmp_path, frames) -> None:
     np.save(tmp_path / "s" / TOKENS_FILE, np.zeros((13, 4, 3), dtype=np.float32))
     with pytest.raises(DatasetError, match="float16"):
         TokenCache(tmp_path / "s")
+
+
+def test_cache_tokens_stage_encodes_every_clip_frame(tmp_path, tiny_clips, monkeypatch) -> None:
+    """``mowm cache-tokens`` with a (random) local V-JEPA 2 dir: both splits, aligned rows."""
+    from transformers import VJEPA2Model
+
+    from mowm.cli import main
+    from mowm.config import EncoderConfig, load_params
+    from mowm.data.clips import ClipDataset
+    from mowm.encoders.vjepa import build_config, encode_frames, encoder_hash, load_encoder
+    from tests.conftest import ROOT
+
+    torch.manual_seed(0)
+    cfg = build_config(EncoderConfig(hidden_size=32, num_hidden_layers=1, num_attention_heads=2,
+                                     pred_hidden_size=16, pred_num_hidden_layers=1,
+                                     pred_num_attention_heads=2), 32)
+    enc_dir = tmp_path / "encoder"
+    VJEPA2Model(cfg).save_pretrained(enc_dir)
+    overlay = tmp_path / "o.yaml"
+    overlay.write_text(f"base: {{profile: smoke}}\nclips: {{root: {tiny_clips}}}\n"
+                       f"encoder: {{pretrained: {enc_dir}}}\n"
+                       f"tokens: {{root: {tmp_path / 'tokens'}, grid: 2, batch_size: 7}}\n")
+    argv = ["cache-tokens", "--no-progress", "--params", str(ROOT / "params.yaml"),
+            "--params", str(ROOT / "workflow/params/smoke.yaml"), "--params", str(overlay)]
+    assert main(argv) == 0
+    params = load_params(ROOT / "params.yaml", ROOT / "workflow/params/smoke.yaml", overlay)
+    model, digest = load_encoder(enc_dir), encoder_hash(enc_dir)
+    for split in ("training", "validation"):
+        ds = ClipDataset(tiny_clips / "smoke" / split)
+        cache = TokenCache(tmp_path / "tokens" / "smoke" / split, encoder_hash=digest,
+                           frames=len(ds.frames))
+        assert cache.tokens.shape == (len(ds.frames), 4, 32) and cache.grid == 2
+        rows = ds[3]["frame_rows"].numpy()
+        with torch.no_grad():
+            want = encode_frames(model, ds[3]["frames"], params.tokens.grid)
+        np.testing.assert_allclose(cache.tokens[rows].astype(np.float32), want.numpy(),
+                                   atol=2e-2, rtol=1e-2)
+    assert not any(p.name.startswith(".") for p in (tmp_path / "tokens").iterdir())

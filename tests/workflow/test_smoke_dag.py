@@ -48,10 +48,24 @@ def test_smoke_dag(workflow_copy: Callable[[], Path]) -> None:
     log = wf / "logs" / "eval_expert" / f"{profile}_{scene}.log"
     assert f"avg_len: {res['avg_len']:.2f}" in _tail(log)
 
-    # every rule that ran left its log and benchmark
-    for rule, stem in (("generate_sim_data", profile), ("eval_expert", f"{profile}_{scene}")):
+    # the encoders and the latent world model of the overlay's profile
+    assert (wf / "data" / "text" / profile / "text_embeddings.npz").is_file()
+    for split in ("training", "validation"):
+        assert (wf / "data" / "tokens" / profile / split / "tokens.npy").is_file(), split
+    probe = json.loads((wf / "models" / "pretrain_encoder" / profile / "probe.json").read_text())
+    assert {"r2_pretrained", "r2_random"} <= set(probe)
+    wm = json.loads((wf / "models" / "latent_wm" / profile / "metrics.json").read_text())
+    assert wm["rollout_l1"] > 0 and wm["copy_l1"] > 0
+    assert (wf / "models" / "latent_decoder" / profile / "strip.png").is_file()
+    assert (wf / "mlflow.db").is_file()  # the runs went to the copy's store
+
+    # every rule that ran left its log, and the heavy ones a benchmark
+    for rule, stem in (("generate_sim_data", profile), ("eval_expert", f"{profile}_{scene}"),
+                       ("pretrain_encoder", profile), ("cache_tokens", profile),
+                       ("train_latent_wm", profile), ("train_latent_decoder", profile)):
         assert (wf / "logs" / rule / f"{stem}.log").is_file(), rule
         assert (wf / "benchmarks" / rule / f"{stem}.tsv").is_file(), rule
+    assert (wf / "logs" / "embed_text" / f"{profile}.log").is_file()
 
     # and the finished DAG is up to date: a second run has nothing to do
     again = run_snakemake(["-n", "--cores", "2", "all", "--configfile", SMOKE], cwd=wf)

@@ -24,7 +24,8 @@ def snakemake_env() -> dict[str, str]:
 def run_snakemake(args: list[str], cwd: Path, timeout: float = 120
                   ) -> subprocess.CompletedProcess[str]:
     """``python -m snakemake ARGS`` in ``cwd``; stdout and stderr together in ``.stdout``."""
-    env = snakemake_env()
-    env["MLFLOW_TRACKING_URI"] = f"sqlite:///{Path(cwd).resolve() / 'mlflow.db'}"  # never the user's
-    return subprocess.run([sys.executable, "-m", "snakemake", *args], cwd=cwd, env=env, stdout=subprocess.PIPE,
-                          stderr=subprocess.STDOUT, text=True, timeout=timeout, check=False)
+    env = snakemake_env()  # MLflow runs go to the scratch copy, never the user's store
+    env["MLFLOW_TRACKING_URI"] = f"sqlite:///{Path(cwd).resolve() / 'mlflow.db'}"
+    return subprocess.run([sys.executable, "-m", "snakemake", *args], cwd=cwd, env=env,
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          timeout=timeout, check=False)
