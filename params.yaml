@@ -115,3 +115,72 @@ latent_decoder:            # `mowm train-latent-decoder`: tokens -> frame (paper
   weight_decay: 0.0
   checkpoint_every: 200
   strip_clips: 4
+
+policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion head (eq. 7)
+  out: models/policy       # <out>/<profile>/<variant>/
+  variants: [concat, cross_attn, pixel_only, latent_only, none, adaptive]  # fusion names
+  dim: 128                 # D, the shared width of eq. 4
+  fusion_heads: 4          # cross_attn
+  frame_channels: [32, 64] # `none`: current-frame CNN, one stride-2 conv per entry
+  head_width: 128          # the denoiser transformer over the action chunk
+  head_depth: 3
+  head_heads: 4
+  ffn_mult: 4.0
+  dropout: 0.0
+  diffusion_steps_train: 100  # diffusers DDPMScheduler (training)
+  diffusion_steps_sample: 10  # inference steps of the sampler
+  sampler: ddim            # ddim | ddpm (diffusers schedulers)
+  beta_schedule: squaredcos_cap_v2
+  execute_steps: 8         # actions of each sampled chunk executed at rollout (<= chunk)
+  eval_every: 200          # validation action error (scene D clips) every this many steps
+  eval_clips: 64
+  steps: 600
+  batch_size: 32
+  lr: 0.0001               # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05
+  final_lr: 0.0
+  warmup: 50
+  weight_decay: 0.05
+  checkpoint_every: 200
+  log_every: 10
+
+pixel_wm:                  # `mowm train-pixel-wm`: G of eq. 1 (SVD UNet + text cross-attention)
+  out: models/pixel_wm
+  pretrained: null         # local SVD img2vid dir (unet/, vae/; paper); null = small UNet below
+  latent: s2d              # s2d (lossless 4x4 space-to-depth) | pixel (resized) | vae (pretrained)
+  latent_factor: 4         # 64 px frames -> a 16x16x48 latent
+  scaling_factor: 3.4      # latents x this ~ unit std (frames in [-1, 1] have std 0.29)
+  block_out_channels: [64, 128, 128]  # UNet levels at 16, 8, 4
+  attention: [false, true, true]      # cross-attention only at the coarse levels
+  num_attention_heads: [2, 4, 4]
+  layers_per_block: 1
+  cross_attention_dim: 128 # text tokens [N_c, 384] are projected to this width
+  addition_time_embed_dim: 32
+  fps: 7                   # added_time_ids (fps - 1, motion_bucket_id, noise_aug_strength) as SVD
+  motion_bucket_id: 127
+  noise_aug_strength: 0.02 # conditioning-frame noise at inference
+  p_mean: 0.7              # training sigma ~ logN(p_mean, p_std^2) (SVD fine-tuning)
+  p_std: 1.6
+  cond_aug_mean: -3.0      # training conditioning-frame noise ~ logN(mean, std^2)
+  cond_aug_std: 0.5
+  sigma_min: 0.002         # Karras sigmas of the Euler sampler (SVD)
+  sigma_max: 700.0
+  sample_steps: 25
+  feature_sigma: 700.0     # the single features() pass (eq. 3) at the highest noise, as VPP
+  feature_blocks: [0, 1, 2]  # up-blocks hooked: C_low = 128 + 128 + 64
+  steps: 200
+  batch_size: 8
+  lr: 0.001
+  final_lr: 0.00001
+  warmup: 20
+  weight_decay: 0.0
+  checkpoint_every: 50
+  log_every: 10
+  eval_every: 50
+  eval_clips: 64           # scene D clips of the one-step metrics
+  strip_clips: 4           # visualize-pixel-wm: PNG strips
+  sample_clips: 16         # visualize-pixel-wm: clips of the sampled metrics
+  viz_out: results/visualize_pixel_wm
+
+features:                  # `mowm cache-features`: frozen world-model features of every clip
+  root: data/features      # <root>/<profile>/<split>/{phi_pixel,phi_latent}.npy
+  batch_size: 32

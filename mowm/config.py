@@ -239,6 +239,113 @@ class LatentDecoderConfig(TrainSection):
     strip_clips: int = 4  # clips of scene D in the PNG strip
 
 
+
+@dataclass(frozen=True, kw_only=True)
+class PolicyConfig(TrainSection):
+    """Stage 2 (paper section 3.2, 4.1): a fusion variant (eq. 4-6, :mod:`mowm.policy.fusion`)
+    and a diffusion-policy action head (eq. 7, :mod:`mowm.policy.head`), one model per entry
+    of ``variants``, trained on frozen world-model features."""
+
+    out: str = "models/policy"  # <out>/<base.profile>/<variant>/
+    lr: float = 1e-4  # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05
+    weight_decay: float = 0.05
+    variants: tuple[str, ...] = ("concat", "cross_attn", "pixel_only", "latent_only", "none",
+                                 "adaptive")
+    dim: int = 128  # D: the shared embedding width of eq. 4
+    fusion_heads: int = 4  # cross_attn
+    frame_channels: tuple[int, ...] = (32, 64)  # `none`: the current-frame CNN (stride 2 each)
+    head_width: int = 128  # the denoiser transformer
+    head_depth: int = 3
+    head_heads: int = 4
+    ffn_mult: float = 4.0
+    dropout: float = 0.0
+    diffusion_steps_train: int = 100  # DDPMScheduler (training, eq. 7)
+    diffusion_steps_sample: int = 10  # inference steps of the sampler
+    sampler: str = "ddim"  # ddim | ddpm (both diffusers schedulers)
+    beta_schedule: str = "squaredcos_cap_v2"
+    execute_steps: int = 8  # actions of each sampled chunk executed at rollout
+    eval_every: int = 200  # validation action error every this many steps (0: at the end only)
+    eval_clips: int = 64  # validation clips (scene D) of that error
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.variants or len(set(self.variants)) != len(self.variants):
+            raise ParamsError(f"policy.variants: need distinct names, got {self.variants}")
+        if self.dim % self.fusion_heads or self.head_width % self.head_heads:
+            raise ParamsError("policy: dim must be divisible by fusion_heads and head_width by "
+                              "head_heads")
+        if not 1 <= self.diffusion_steps_sample <= self.diffusion_steps_train:
+            raise ParamsError(f"policy.diffusion_steps_sample: {self.diffusion_steps_sample} "
+                              f"must be in 1..diffusion_steps_train "
+                              f"({self.diffusion_steps_train})")
+        if self.sampler not in ("ddim", "ddpm"):
+            raise ParamsError(f"policy.sampler: {self.sampler!r} is not ddim|ddpm")
+        if self.execute_steps < 1:
+            raise ParamsError("policy.execute_steps: must be >= 1")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PixelWMConfig(TrainSection):
+    """The pixel world model G (eq. 1; SVD's UNet, text by cross-attention) and its single-pass
+    features (eq. 3). ``pretrained`` null: a small UNet in the latent space ``latent`` (``s2d``:
+    lossless space-to-depth of ``latent_factor``^2 patches; ``pixel``: frames resized by
+    1/``latent_factor``); else a local SVD img2vid dir (UNet + ``vae``), the UNet fine-tuned."""
+
+    out: str = "models/pixel_wm"
+    pretrained: str | None = None
+    latent: str = "s2d"  # s2d | pixel | vae (vae = SVD's autoencoder, needs pretrained)
+    latent_factor: int = 4
+    scaling_factor: float = 3.4  # s2d / pixel latents times this: about unit std (SVD's VAE has
+    # its own, 0.18215); the default's frames in [-1, 1] have std 0.29
+    block_out_channels: tuple[int, ...] = (64, 128, 128)
+    attention: tuple[bool, ...] = (False, True, True)  # cross-attention at this UNet level
+    num_attention_heads: tuple[int, ...] = (2, 4, 4)
+    layers_per_block: int = 1
+    cross_attention_dim: int = 128  # text tokens are projected to this width
+    addition_time_embed_dim: int = 32
+    fps: int = 7  # added_time_ids = (fps - 1, motion_bucket_id, noise_aug_strength), as SVD
+    motion_bucket_id: int = 127
+    noise_aug_strength: float = 0.02  # conditioning-frame noise at inference (SVD default)
+    p_mean: float = 0.7  # training sigma ~ logN(p_mean, p_std^2)
+    p_std: float = 1.6
+    cond_aug_mean: float = -3.0  # training conditioning noise ~ logN(mean, std^2)
+    cond_aug_std: float = 0.5
+    sigma_min: float = 0.002  # the sampler's Karras sigmas
+    sigma_max: float = 700.0
+    sample_steps: int = 25
+    feature_sigma: float = 700.0  # noise level of the single features() pass (VPP: highest)
+    feature_blocks: tuple[int, ...] = (0, 1, 2)  # up-blocks hooked for Phi_pixel
+    eval_every: int = 100
+    eval_clips: int = 64  # validation clips of the one-step metrics
+    strip_clips: int = 4  # validation clips in the PNG strips (visualize-pixel-wm)
+    sample_clips: int = 16  # validation clips of the multi-step sampled metrics
+    viz_out: str = "results/visualize_pixel_wm"  # visualize-pixel-wm writes <viz_out>/<profile>/
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        n = len(self.block_out_channels)
+        if n < 1 or len(self.attention) != n or len(self.num_attention_heads) != n:
+            raise ParamsError("pixel_wm: block_out_channels, attention and num_attention_heads "
+                              "need one entry per UNet level")
+        if self.latent not in ("s2d", "pixel", "vae"):
+            raise ParamsError(f"pixel_wm.latent: {self.latent!r} is not s2d|pixel|vae")
+        if (self.latent == "vae") != bool(self.pretrained):
+            raise ParamsError("pixel_wm: latent vae goes with a pretrained SVD dir, and a "
+                              "pretrained dir with latent vae")
+        if self.latent_factor < 1 or not self.feature_blocks:
+            raise ParamsError("pixel_wm: latent_factor must be >= 1 and feature_blocks non-empty")
+        if not 0 < self.sigma_min < self.sigma_max or self.feature_sigma <= 0:
+            raise ParamsError("pixel_wm: need 0 < sigma_min < sigma_max and feature_sigma > 0")
+
+
+@dataclass(frozen=True, kw_only=True)
+class FeaturesConfig:
+    """``cache-features``: frozen world-model features of every clip, shared by the variants."""
+
+    root: str = "data/features"  # <root>/<base.profile>/<split>/
+    batch_size: int = 32
+
+
 @dataclass(frozen=True, kw_only=True)
 class Params:
     base: BaseConfig = field(default_factory=BaseConfig)
@@ -254,6 +361,9 @@ class Params:
     tokens: TokensConfig = field(default_factory=TokensConfig)
     latent_wm: LatentWMConfig = field(default_factory=LatentWMConfig)
     latent_decoder: LatentDecoderConfig = field(default_factory=LatentDecoderConfig)
+    features: FeaturesConfig = field(default_factory=FeaturesConfig)
+    pixel_wm: PixelWMConfig = field(default_factory=PixelWMConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
 
     def __post_init__(self) -> None:
         size = self.clips.image_size

@@ -50,3 +50,39 @@ latent_decoder:
   checkpoint_every: 2
   log_every: 2
   strip_clips: 2
+policy:
+  dim: 16
+  fusion_heads: 2
+  frame_channels: [8, 8]
+  head_width: 16
+  head_depth: 1
+  head_heads: 2
+  diffusion_steps_train: 10
+  diffusion_steps_sample: 2
+  execute_steps: 4
+  eval_every: 2
+  eval_clips: 4
+  steps: 4
+  batch_size: 4
+  warmup: 1
+  checkpoint_every: 2
+  log_every: 2
+pixel_wm:
+  block_out_channels: [32, 32]
+  attention: [false, true]
+  num_attention_heads: [1, 1]
+  cross_attention_dim: 32
+  addition_time_embed_dim: 8
+  feature_blocks: [0, 1]
+  sample_steps: 3
+  steps: 4
+  batch_size: 4
+  warmup: 1
+  checkpoint_every: 2
+  eval_every: 2
+  eval_clips: 8
+  log_every: 2
+  strip_clips: 2
+  sample_clips: 4
+features:
+  batch_size: 8

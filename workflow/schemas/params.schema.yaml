@@ -155,3 +155,88 @@ properties:
       out: {type: string}
       channels: {type: array, items: {type: integer, minimum: 1}, minItems: 1}
       strip_clips: {type: integer, minimum: 1}
+  policy:
+    type: object
+    additionalProperties: false
+    properties:
+      steps: {type: integer, minimum: 1}
+      batch_size: {type: integer, minimum: 1}
+      lr: {type: number, exclusiveMinimum: 0}
+      final_lr: {type: number, minimum: 0}
+      warmup: {type: integer, minimum: 0}
+      weight_decay: {type: number, minimum: 0}
+      final_weight_decay: {type: [number, "null"], minimum: 0}
+      grad_clip: {type: number}
+      checkpoint_every: {type: integer, minimum: 1}
+      log_every: {type: integer, minimum: 1}
+      num_workers: {type: integer, minimum: 0}
+      out: {type: string}
+      variants:
+        type: array
+        items: {type: string, pattern: "^[a-z][a-z0-9_]*$"}
+        minItems: 1
+        uniqueItems: true
+      dim: {type: integer, minimum: 4}
+      fusion_heads: {type: integer, minimum: 1}
+      frame_channels: {type: array, items: {type: integer, minimum: 1}}
+      head_width: {type: integer, minimum: 4}
+      head_depth: {type: integer, minimum: 1}
+      head_heads: {type: integer, minimum: 1}
+      ffn_mult: {type: number, exclusiveMinimum: 0}
+      dropout: {type: number, minimum: 0, maximum: 1}
+      diffusion_steps_train: {type: integer, minimum: 1}
+      diffusion_steps_sample: {type: integer, minimum: 1}
+      sampler: {type: string, enum: [ddim, ddpm]}
+      beta_schedule: {type: string, enum: [linear, scaled_linear, squaredcos_cap_v2, sigmoid]}
+      execute_steps: {type: integer, minimum: 1}
+      eval_every: {type: integer, minimum: 0}
+      eval_clips: {type: integer, minimum: 1}
+  pixel_wm:
+    type: object
+    additionalProperties: false
+    properties:
+      steps: {type: integer, minimum: 1}
+      batch_size: {type: integer, minimum: 1}
+      lr: {type: number, exclusiveMinimum: 0}
+      final_lr: {type: number, minimum: 0}
+      warmup: {type: integer, minimum: 0}
+      weight_decay: {type: number, minimum: 0}
+      final_weight_decay: {type: [number, "null"], minimum: 0}
+      grad_clip: {type: number}
+      checkpoint_every: {type: integer, minimum: 1}
+      log_every: {type: integer, minimum: 1}
+      num_workers: {type: integer, minimum: 0}
+      out: {type: string}
+      pretrained: {type: [string, "null"]}
+      latent: {type: string, enum: [s2d, pixel, vae]}
+      latent_factor: {type: integer, minimum: 1}
+      scaling_factor: {type: number, exclusiveMinimum: 0}
+      block_out_channels: {type: array, items: {type: integer, minimum: 32, multipleOf: 32}, minItems: 1}
+      attention: {type: array, items: {type: boolean}, minItems: 1}
+      num_attention_heads: {type: array, items: {type: integer, minimum: 1}, minItems: 1}
+      layers_per_block: {type: integer, minimum: 1}
+      cross_attention_dim: {type: integer, minimum: 1}
+      addition_time_embed_dim: {type: integer, minimum: 2, multipleOf: 2}
+      fps: {type: integer, minimum: 1}
+      motion_bucket_id: {type: integer, minimum: 0}
+      noise_aug_strength: {type: number, minimum: 0}
+      p_mean: {type: number}
+      p_std: {type: number, exclusiveMinimum: 0}
+      cond_aug_mean: {type: number}
+      cond_aug_std: {type: number, minimum: 0}
+      sigma_min: {type: number, exclusiveMinimum: 0}
+      sigma_max: {type: number, exclusiveMinimum: 0}
+      sample_steps: {type: integer, minimum: 1}
+      feature_sigma: {type: number, exclusiveMinimum: 0}
+      feature_blocks: {type: array, items: {type: integer, minimum: 0}, minItems: 1, uniqueItems: true}
+      eval_every: {type: integer, minimum: 0}
+      eval_clips: {type: integer, minimum: 1}
+      strip_clips: {type: integer, minimum: 1}
+      sample_clips: {type: integer, minimum: 1}
+      viz_out: {type: string}
+  features:
+    type: object
+    additionalProperties: false
+    properties:
+      root: {type: string}
+      batch_size: {type: integer, minimum: 1}

@@ -1,0 +1,164 @@
+"""The MoWM policy of paper section 3.2: a fusion variant (eq. 4-6) and a diffusion action head
+(eq. 7), trained on features of the frozen world models.
+
+:class:`Policy` combines :mod:`mowm.policy.fusion` (one registered variant) with
+:class:`~mowm.policy.head.DiffusionHead` and the action / robot-state normalisers of
+:mod:`mowm.policy.normalize`. A batch is a mapping with
+
+* ``phi_pixel`` [B, T, N_s, C_low], ``phi_latent`` [B, T, N_s, C_latent], ``frame``
+  [B, 3, H, W] in [0, 1] (the clip's current frame): only those the variant needs
+  (:meth:`Policy.needs`), others may be absent or ``None``;
+* ``text_pooled`` [B, D_text] and ``robot_obs`` [B, 15] (raw): always;
+* ``actions`` [B, chunk, 7] (raw ``rel_actions``): for :meth:`Policy.loss`.
+
+The world models' parameters are not part of the policy: features come in as tensors. Saved
+as ``model_config.json`` (constructor arguments, ``extra``) + ``model.safetensors`` (weights
+and the normalisers' statistics) by :func:`save_policy`; :func:`load_policy` rebuilds it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_model, save_model
+from torch import nn
+
+from mowm.config import PolicyConfig
+from mowm.policy.fusion import FUSIONS, build_fusion
+from mowm.policy.head import DiffusionHead, HeadCondition
+from mowm.policy.normalize import Normalizer, snap_gripper
+
+FORMAT = "mowm-policy/1"
+CONFIG_FILE = "model_config.json"
+MODEL_FILE = "model.safetensors"
+ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head_width", "head_depth", "head_heads",
+             "ffn_mult", "dropout", "diffusion_steps_train", "diffusion_steps_sample",
+             "sampler", "beta_schedule", "execute_steps")
+SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
+              "action_dim", "state_dim")
+
+
+class Policy(nn.Module):
+    """Fusion ``variant`` + diffusion head for features of ``T`` steps x ``n_tokens`` tokens,
+    action chunks ``[chunk, action_dim]`` and robot states of ``state_dim``."""
+
+    def __init__(self, cfg: PolicyConfig, variant: str, *, c_low: int, c_latent: int,
+                 d_text: int, n_tokens: int, image_size: int, T: int, chunk: int,
+                 action_dim: int = 7, state_dim: int = 15) -> None:
+        super().__init__()
+        if cfg.execute_steps > chunk:
+            raise ValueError(f"policy.execute_steps {cfg.execute_steps} exceeds the action "
+                             f"chunk ({chunk})")
+        self.cfg, self.variant = cfg, variant
+        self.c_low, self.c_latent, self.d_text = c_low, c_latent, d_text
+        self.n_tokens, self.image_size, self.T, self.chunk = n_tokens, image_size, T, chunk
+        self.action_dim, self.state_dim = action_dim, state_dim
+        self.extra: dict[str, Any] = {}  # saved with the config (e.g. world model hashes)
+        self.fusion = build_fusion(variant, cfg, c_low=c_low, c_latent=c_latent, d_text=d_text,
+                                   n_tokens=n_tokens, image_size=image_size)
+        self.head = DiffusionHead(cfg, cond_dim=cfg.dim, n_tokens=n_tokens, steps=T,
+                                  state_dim=state_dim, text_dim=d_text, chunk=chunk,
+                                  action_dim=action_dim)
+        self.action_norm = Normalizer(action_dim, "minmax")
+        self.state_norm = Normalizer(state_dim, "meanstd")
+
+    def needs(self) -> tuple[str, ...]:
+        """Batch keys the policy reads (besides ``actions`` for the loss): the fusion's
+        inputs (:meth:`Fusion.needs`, which world models to run) plus the text and state."""
+        own = self.fusion.needs()
+        return (*own, *(k for k in ("text_pooled", "robot_obs") if k not in own))
+
+    def fit_statistics(self, actions: torch.Tensor, robot_obs: torch.Tensor) -> None:
+        """Normaliser statistics from the training clips (see
+        :func:`mowm.policy.normalize.clip_statistics`)."""
+        self.action_norm.fit(actions)
+        self.state_norm.fit(robot_obs)
+
+    def condition(self, batch: Mapping[str, Any]) -> HeadCondition:
+        """Phi_final of the fusion (eq. 4-6) plus the normalised state and the text."""
+        for k in ("text_pooled", "robot_obs"):
+            if batch.get(k) is None:
+                raise ValueError(f"policy batch needs {k!r}")
+        tokens = self.fusion(**{k: batch.get(k) for k in self.fusion.needs()})
+        return HeadCondition(tokens=tokens, state=self.state_norm.normalize(batch["robot_obs"]),
+                             text=batch["text_pooled"])
+
+    def loss(self, batch: Mapping[str, Any],
+             generator: torch.Generator | None = None) -> torch.Tensor:
+        """eq. 7 on the batch's normalised ``actions`` [B, chunk, 7]."""
+        if batch.get("actions") is None:
+            raise ValueError("policy batch needs 'actions' for the loss")
+        return self.head.loss(self.condition(batch), self.action_norm.normalize(batch["actions"]),
+                              generator=generator)
+
+    def forward(self, batch: Mapping[str, Any]) -> torch.Tensor:
+        """The training loss (:meth:`loss`), so a DDP-wrapped policy syncs its gradients."""
+        return self.loss(batch)
+
+    @torch.no_grad()
+    def sample(self, batch: Mapping[str, Any], generator: torch.Generator | None = None,
+               snap: bool = False) -> torch.Tensor:
+        """An action chunk [B, chunk, 7] in raw action units (sampler of ``policy.sampler``;
+        call ``.eval()`` first); ``snap`` maps the gripper entry onto CALVIN's exact +-1
+        (:func:`snap_gripper`)."""
+        a = self.action_norm.unnormalize(self.head.sample(self.condition(batch), generator))
+        return snap_gripper(a) if snap else a
+
+    def config_dict(self) -> dict[str, Any]:
+        """Constructor arguments, as saved in ``model_config.json``."""
+        arch = {k: getattr(self.cfg, k) for k in ARCH_KEYS}
+        arch["frame_channels"] = list(arch["frame_channels"])
+        return {"format": FORMAT, **arch, **{k: getattr(self, k) for k in SHAPE_KEYS}}
+
+
+def _write_json_atomic(path: Path, data: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+def save_policy(model: Policy, out_dir: str | os.PathLike[str],
+                extra: dict[str, Any] | None = None) -> Path:
+    """Weights (temp file, then rename) and config of ``model`` in ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / f".{MODEL_FILE}.tmp-{os.getpid()}"
+    save_model(model, str(tmp))
+    os.replace(tmp, out / MODEL_FILE)
+    _write_json_atomic(out / CONFIG_FILE, {**model.config_dict(),
+                                           "extra": {**model.extra, **(extra or {})}})
+    return out
+
+
+def build_policy(config: Mapping[str, Any]) -> Policy:
+    """An untrained :class:`Policy` from a ``model_config.json`` mapping."""
+    arch = {k: config[k] for k in ARCH_KEYS}
+    arch["frame_channels"] = tuple(arch["frame_channels"])
+    shapes = {k: config[k] for k in SHAPE_KEYS}
+    return Policy(PolicyConfig(**arch), shapes.pop("variant"), **shapes)
+
+
+def load_policy(path: str | os.PathLike[str], device: str | torch.device = "cpu") -> Policy:
+    """Rebuild a saved policy (eval mode); ``model.extra`` holds the saved ``extra``."""
+    f = Path(path) / CONFIG_FILE
+    if not f.is_file():
+        raise FileNotFoundError(f"{f}: no policy here (run `mowm train-policy`)")
+    cfg = json.loads(f.read_text())
+    if cfg.get("format") != FORMAT:
+        raise ValueError(f"{f}: format {cfg.get('format')!r} is not {FORMAT}")
+    model = build_policy(cfg)
+    weights = Path(path) / MODEL_FILE
+    if not weights.is_file():
+        raise FileNotFoundError(f"{weights}: missing weights of the policy")
+    load_model(model, str(weights), strict=True, device=str(device))
+    model.extra = dict(cfg.get("extra", {}))
+    return model.to(device).eval()
+
+
+__all__ = ["ARCH_KEYS", "CONFIG_FILE", "FORMAT", "FUSIONS", "MODEL_FILE", "Policy",
+           "build_policy", "load_policy", "save_policy"]

@@ -1,0 +1,157 @@
+"""Fusion of the two world models' features (paper section 3.2, eq. 4-6) and its registry.
+
+Every variant is a :class:`Fusion` (an ``nn.Module``) in its own file of this package,
+registered in :data:`FUSIONS` under its file name; the package imports every module in it, so
+a new variant is one new file with ``@FUSIONS.register("<file name>")`` on its class, and
+enabling it is a ``policy.variants`` edit in params.
+
+The interface is uniform: the constructor takes
+``(cfg: PolicyConfig, *, c_low, c_latent, d_text, n_tokens, image_size)`` and ``forward`` takes
+keyword arguments only,
+
+* ``phi_pixel`` [B, T, N_s, C_low]: Phi_pixel of eq. 3 (the pixel world model's features);
+* ``phi_latent`` [B, T, N_s, C_latent]: Phi_latent (the latent world model's predictions);
+* ``text_pooled`` [B, D_text]: the instruction's pooled embedding;
+* ``frame`` [B, 3, H, W]: the current frame in [0, 1] (H = W = ``image_size``);
+
+and returns Phi_final [B, T', N_s, D] (D = ``cfg.dim``): T' = T for the variants that read a
+world model, T' = 1 for ``none`` (the current frame is one time step). The class attributes
+``needs_pixel``, ``needs_latent``, ``needs_text`` and ``needs_frame`` say which inputs a variant
+reads; the others may be ``None``, so a planner or feature cache can skip the world models a
+variant does not use. Inputs are never modified in place, and the world models' parameters are
+not part of a fusion module (features come in as tensors).
+
+| name | Phi_final | paper (Table 2) |
+|---|---|---|
+| ``concat`` | W_gate Linear(Concat(Phi'_latent, Phi'_pixel)) + Phi'_pixel (eq. 4-6) | row 1 |
+| ``cross_attn`` | Phi'_pixel + CrossAttn(Phi'_pixel -> Phi'_latent), then an FFN | row 2 |
+| ``pixel_only`` | Phi'_pixel (eq. 4; VPP-like) | row 3 |
+| ``latent_only`` | Phi'_latent (eq. 4) | ours |
+| ``none`` | tokens of a small CNN on the current frame (Diffusion Policy) | ours |
+| ``adaptive`` | per-token mix of Phi'_latent, Phi'_pixel gated by text + features | sec. 5 |
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import pkgutil
+from typing import ClassVar
+
+import torch
+from torch import nn
+
+from mowm.config import PolicyConfig
+from mowm.registry import Registry
+
+INPUTS = ("phi_pixel", "phi_latent", "text_pooled", "frame")
+
+
+class Fusion(nn.Module):
+    """Base class of the fusion variants: builds Phi_final [B, T', N_s, D] from the inputs
+    its ``needs_*`` attributes name (see the module docstring for the shapes)."""
+
+    name: ClassVar[str] = ""
+    needs_pixel: ClassVar[bool] = False
+    needs_latent: ClassVar[bool] = False
+    needs_text: ClassVar[bool] = False
+    needs_frame: ClassVar[bool] = False
+
+    def __init__(self, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_text: int,
+                 n_tokens: int, image_size: int) -> None:
+        super().__init__()
+        self.cfg, self.dim = cfg, cfg.dim
+        self.c_low, self.c_latent, self.d_text = c_low, c_latent, d_text
+        self.n_tokens, self.image_size = n_tokens, image_size
+
+    @classmethod
+    def needs(cls) -> tuple[str, ...]:
+        """The ``forward`` inputs this variant reads (a subset of :data:`INPUTS`)."""
+        flags = (cls.needs_pixel, cls.needs_latent, cls.needs_text, cls.needs_frame)
+        return tuple(k for k, f in zip(INPUTS, flags, strict=True) if f)
+
+    def forward(self, *, phi_pixel: torch.Tensor | None = None,
+                phi_latent: torch.Tensor | None = None,
+                text_pooled: torch.Tensor | None = None,
+                frame: torch.Tensor | None = None) -> torch.Tensor:
+        given = {"phi_pixel": phi_pixel, "phi_latent": phi_latent, "text_pooled": text_pooled,
+                 "frame": frame}
+        self._check(given)
+        return self.fuse(**{k: given[k] for k in self.needs()})
+
+    def fuse(self, **inputs: torch.Tensor) -> torch.Tensor:
+        """Phi_final from the inputs named by :meth:`needs` (checked by ``forward``)."""
+        raise NotImplementedError
+
+    def _check(self, given: dict[str, torch.Tensor | None]) -> None:
+        want = {"phi_pixel": (4, self.c_low), "phi_latent": (4, self.c_latent),
+                "text_pooled": (2, self.d_text), "frame": (4, 3)}
+        batch: int | None = None
+        steps: int | None = None
+        for k in self.needs():
+            x = given[k]
+            if x is None:
+                raise ValueError(f"fusion {self.name!r} needs {k}, got None")
+            ndim, ch = want[k]
+            if x.ndim != ndim or x.shape[1 if k == "frame" else -1] != ch:
+                raise ValueError(f"fusion {self.name!r}: {k} has shape {tuple(x.shape)}, "
+                                 f"expected {ndim} dims with {ch} channels")
+            if k.startswith("phi_"):
+                if x.shape[2] != self.n_tokens:
+                    raise ValueError(f"fusion {self.name!r}: {k} has {x.shape[2]} tokens per "
+                                     f"step, expected N_s = {self.n_tokens}")
+                if steps not in (None, x.shape[1]):
+                    raise ValueError(f"fusion {self.name!r}: phi_pixel and phi_latent have "
+                                     f"different T ({steps} and {x.shape[1]})")
+                steps = x.shape[1]
+            if k == "frame" and tuple(x.shape[-2:]) != (self.image_size, self.image_size):
+                raise ValueError(f"fusion {self.name!r}: frame is {tuple(x.shape[-2:])}, "
+                                 f"expected {self.image_size} x {self.image_size}")
+            if batch not in (None, x.shape[0]):
+                raise ValueError(f"fusion {self.name!r}: {k} has batch {x.shape[0]}, not "
+                                 f"{batch}")
+            batch = x.shape[0]
+
+
+def projection(c_in: int, dim: int) -> nn.Sequential:
+    """eq. 4's W (``c_in`` -> D) after a LayerNorm on the raw features: the two world models'
+    features come in at unrelated scales, the LayerNorm keeps that out of the optimiser's way."""
+    return nn.Sequential(nn.LayerNorm(c_in), nn.Linear(c_in, dim))
+
+
+def token_grid(n_tokens: int) -> int:
+    """The side ``h = w`` of the square token grid of ``n_tokens`` (N_s) tokens."""
+    g = math.isqrt(n_tokens)
+    if g * g != n_tokens:
+        raise ValueError(f"N_s = {n_tokens} tokens is not a square grid")
+    return g
+
+
+FUSIONS: Registry[type[Fusion]] = Registry("fusion")
+"""Fusion variants by name (= file name in this package)."""
+
+
+def build_fusion(name: str, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_text: int,
+                 n_tokens: int, image_size: int) -> Fusion:
+    """The fusion variant ``name`` (a :data:`FUSIONS` key) for these feature sizes."""
+    return FUSIONS.get(name)(cfg, c_low=c_low, c_latent=c_latent, d_text=d_text,
+                             n_tokens=n_tokens, image_size=image_size)
+
+
+def check_variants(names: tuple[str, ...] | list[str]) -> None:
+    """Raise ``KeyError`` naming the first unknown variant (e.g. of ``policy.variants``)."""
+    for n in names:
+        FUSIONS.get(n)
+
+
+def _register_all() -> None:
+    for mod in pkgutil.iter_modules(__path__):
+        importlib.import_module(f"{__name__}.{mod.name}")
+    for n in FUSIONS.names():
+        FUSIONS.get(n).name = n
+
+
+_register_all()
+
+__all__ = ["FUSIONS", "INPUTS", "Fusion", "build_fusion", "check_variants", "projection",
+           "token_grid"]

@@ -1,0 +1,50 @@
+"""``none``: no world model, the current frame only (a Diffusion Policy baseline; a row the
+paper lacks).
+
+A small CNN on the current frame [B, 3, H, W] in [0, 1]: one stride-2 3x3 conv + GroupNorm +
+SiLU per entry of ``policy.frame_channels``, a 1x1 conv to D, average pooling to the h x w
+token grid of the world models' features, plus learned position embeddings. The output is
+**one time step**, [B, 1, N_s, D]: the current frame has no future, and the action head reads
+any number of steps (repeating the tokens T times would add no information).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from mowm.config import PolicyConfig
+from mowm.policy.fusion import FUSIONS, Fusion, token_grid
+
+
+@FUSIONS.register("none")
+class FrameFusion(Fusion):
+    """Current-frame tokens of a small CNN, [B, 1, N_s, D]."""
+
+    needs_frame = True
+
+    def __init__(self, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_text: int,
+                 n_tokens: int, image_size: int) -> None:
+        super().__init__(cfg, c_low=c_low, c_latent=c_latent, d_text=d_text, n_tokens=n_tokens,
+                         image_size=image_size)
+        grid = token_grid(n_tokens)
+        if image_size // 2 ** len(cfg.frame_channels) < grid:
+            raise ValueError(f"fusion 'none': image_size {image_size} halved "
+                             f"{len(cfg.frame_channels)} times is smaller than the {grid} x "
+                             f"{grid} token grid (shorten policy.frame_channels)")
+        layers: list[nn.Module] = []
+        c_in = 3
+        for c in cfg.frame_channels:
+            layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1),
+                       nn.GroupNorm(math.gcd(8, c), c), nn.SiLU()]
+            c_in = c
+        layers += [nn.Conv2d(c_in, cfg.dim, 1), nn.AdaptiveAvgPool2d(grid)]
+        self.cnn = nn.Sequential(*layers)
+        self.pos = nn.Parameter(torch.randn(n_tokens, cfg.dim) * 0.02)
+
+    def fuse(self, **inputs: torch.Tensor) -> torch.Tensor:
+        """[B, 3, H, W] in [0, 1] -> [B, 1, N_s, D]."""
+        x = self.cnn(inputs["frame"] * 2.0 - 1.0)  # [B, D, h, w]
+        return (x.flatten(2).transpose(1, 2) + self.pos).unsqueeze(1)

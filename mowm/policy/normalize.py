@@ -1,0 +1,96 @@
+"""Per-dimension normalisation of actions and robot states with training-set statistics.
+
+The diffusion head (eq. 7) works on actions normalised to about [-1, 1] (``minmax``, as
+Diffusion Policy: the sampler clips to that range) and on a standardised robot state
+(``meanstd``). A :class:`Normalizer` keeps its statistics in buffers (``offset``, ``scale``,
+``fitted``), so they are saved and loaded with the policy's weights.
+
+:func:`clip_statistics` reads them from a split's clips (``index.npz`` only, no frames): every
+action of every clip's chunk (``rel_actions``, [-1, 1]) and the current-frame ``robot_obs``.
+CALVIN's gripper action is exactly +1 (open) or -1 (close); :func:`snap_gripper` maps sampled
+actions back onto those two values (the planner calls it before the env sees an action).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import nn
+
+MODES = ("minmax", "meanstd")
+GRIPPER_DIM = 6  # the gripper entry of CALVIN's 7-d relative action
+
+
+class Normalizer(nn.Module):
+    """``normalize(x) = (x - offset) / scale`` over the last dim (``dim`` entries).
+
+    ``minmax``: offset = (max + min) / 2, scale = (max - min) / 2, so the data's range maps to
+    [-1, 1]; ``meanstd``: offset = mean, scale = std. A dimension whose scale is below ``eps``
+    (constant in the data) keeps scale 1, so it is shifted only.
+    """
+
+    def __init__(self, dim: int, mode: str = "minmax", eps: float = 1e-4) -> None:
+        super().__init__()
+        if mode not in MODES:
+            raise ValueError(f"normalizer mode {mode!r} is not one of {MODES}")
+        self.dim, self.mode, self.eps = dim, mode, eps
+        self.register_buffer("offset", torch.zeros(dim))
+        self.register_buffer("scale", torch.ones(dim))
+        self.register_buffer("fitted", torch.zeros((), dtype=torch.bool))
+
+    @torch.no_grad()
+    def fit(self, x: torch.Tensor) -> Normalizer:
+        """Set the statistics from samples ``x`` [..., dim] (all leading dims pooled)."""
+        x = torch.as_tensor(x).detach().reshape(-1, x.shape[-1]).double()
+        if x.shape[-1] != self.dim or len(x) == 0:
+            raise ValueError(f"normalizer: need samples [..., {self.dim}], got {tuple(x.shape)}")
+        if not torch.isfinite(x).all():
+            raise ValueError("normalizer: samples contain NaN or inf")
+        if self.mode == "minmax":
+            lo, hi = x.min(0).values, x.max(0).values
+            offset, scale = (hi + lo) / 2, (hi - lo) / 2
+        else:
+            offset, scale = x.mean(0), x.std(0, unbiased=False)
+        scale = torch.where(scale < self.eps, torch.ones_like(scale), scale)
+        self.offset.copy_(offset.float())
+        self.scale.copy_(scale.float())
+        self.fitted.fill_(True)
+        return self
+
+    def _ready(self) -> None:
+        if not bool(self.fitted):
+            raise RuntimeError("normalizer has no statistics: call fit() (Policy.fit_statistics)"
+                               " before training")
+
+    def normalize(self, x: torch.Tensor) -> torch.Tensor:
+        self._ready()
+        return (x - self.offset) / self.scale
+
+    def unnormalize(self, y: torch.Tensor) -> torch.Tensor:
+        self._ready()
+        return y * self.scale + self.offset
+
+    def extra_repr(self) -> str:
+        return f"dim={self.dim}, mode={self.mode}"
+
+
+def snap_gripper(actions: torch.Tensor, dim: int = GRIPPER_DIM) -> torch.Tensor:
+    """A copy of ``actions`` [..., 7] whose gripper entry is exactly +1 (>= 0) or -1 (< 0)."""
+    out = actions.clone()
+    out[..., dim] = torch.where(actions[..., dim] >= 0, 1.0, -1.0).to(actions.dtype)
+    return out
+
+
+def clip_statistics(dataset: Any) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(actions [N * chunk, 7], robot_obs [N, 15])`` of the clips of a
+    :class:`~mowm.data.clips.ClipDataset` (its selected clips only), for
+    :meth:`Normalizer.fit` / ``Policy.fit_statistics``."""
+    idx, clips = dataset.index, dataset.clips
+    actions = torch.as_tensor(idx["actions"][clips], dtype=torch.float32)
+    rows = idx["clip_frame_rows"][clips, 0]
+    robot_obs = torch.as_tensor(idx["robot_obs"][rows], dtype=torch.float32)
+    return actions.reshape(-1, actions.shape[-1]), robot_obs
+
+
+__all__ = ["GRIPPER_DIM", "MODES", "Normalizer", "clip_statistics", "snap_gripper"]

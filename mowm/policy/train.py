@@ -1,0 +1,142 @@
+"""``mowm train-policy --variant V``: stage 2 (paper 3.2, 4.1) for one fusion variant.
+
+The policy (fusion ``V``, eq. 4-6, and the diffusion head, eq. 7) trains on the cached
+features of the frozen world models (:mod:`mowm.policy.features`) with the shared trainer.
+Every variant sees the same clips, seed and schedule. Validation: the action error of DDIM
+samples against the demonstrated chunks on the first ``policy.eval_clips`` clips of the unseen
+scene (``val/action_mse``, ``val/action_mse_first`` for the executed part, ``val/gripper_acc``).
+Writes ``<policy.out>/<profile>/<V>/`` (model_config.json, model.safetensors,
+trainer_state.json, metrics.json): complete or absent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from typing import Any
+
+import torch
+
+from mowm.config import Params
+
+STAGE = "train_policy"
+METRICS_FILE = "metrics.json"
+EVAL_SEED = 4321
+
+
+@torch.no_grad()
+def evaluate(model: Any, batch: dict[str, torch.Tensor], execute: int) -> dict[str, float]:
+    """Action errors of seeded samples on ``batch`` (raw action units)."""
+    was = model.training
+    model.eval()
+    gen = torch.Generator().manual_seed(EVAL_SEED)
+    pred = model.sample(batch, generator=gen, snap=True)
+    model.train(was)
+    target = batch["actions"]
+    err = (pred - target) ** 2
+    return {"action_mse": float(err[..., :6].mean()),
+            "action_mse_first": float(err[:, :execute, :6].mean()),
+            "gripper_acc": float((pred[..., 6] == target[..., 6].sign()).float().mean())}
+
+
+def train_policy(params: Params, variant: str, *, progress: bool = True,
+                 track: bool = True) -> dict[str, Any]:
+    """Train the policy of ``variant``; returns a summary (``out``, ``metrics``, ...)."""
+    from mowm.data.calvin import atomic_dir
+    from mowm.encoders.text import load_text_embeddings
+    from mowm.paths import ckpt_dir, clips_split, model_dir, text_file
+    from mowm.policy import Policy, save_policy
+    from mowm.policy.data import PolicyClips
+    from mowm.policy.features import FeatureCache, features_dir
+    from mowm.policy.fusion import check_variants
+    from mowm.policy.normalize import clip_statistics
+    from mowm.tracking import Tracker
+    from mowm.train import TrainConfig, Trainer, seed_everything
+    from mowm.train.checkpoint import write_json_atomic
+
+    check_variants([variant])
+    if variant not in params.policy.variants:
+        raise ValueError(f"policy.variants: {variant!r} is not listed {params.policy.variants}")
+    t0 = time.perf_counter()
+    cfg, clips = params.policy, params.clips
+    text = load_text_embeddings(text_file(params))
+    feats = FeatureCache(features_dir(params, "training"))
+    shapes = feats.meta["shapes"]
+    c_low = shapes["phi_pixel"][-1] if "phi_pixel" in shapes else 1
+    c_latent = shapes["phi_latent"][-1] if "phi_latent" in shapes else 1
+    n_tokens = next(iter(shapes.values()))[2]
+    seed_everything(params.base.seed)
+    model = Policy(cfg, variant, c_low=c_low, c_latent=c_latent, d_text=text.dim,
+                   n_tokens=n_tokens, image_size=clips.image_size, T=clips.T,
+                   chunk=clips.chunk_len)
+    hashes = feats.meta["hashes"]
+    train = PolicyClips(clips_split(params, "training"), features_dir(params, "training"), text,
+                        model.needs(), hashes=hashes)
+    val = PolicyClips(clips_split(params, "validation"), features_dir(params, "validation"),
+                      text, model.needs(), hashes=hashes, limit=cfg.eval_clips)
+    model.fit_statistics(*clip_statistics(train.clips))
+    val_batch = val.batch()
+    n_params = sum(p.numel() for p in model.parameters())
+    last: dict[str, Any] = {}
+
+    def eval_fn(m: torch.nn.Module, step: int) -> dict[str, float]:
+        last.update(step=step, metrics=evaluate(m, val_batch, cfg.execute_steps))
+        return last["metrics"]
+
+    def loss_fn(m: torch.nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        return m(batch)
+
+    final = model_dir(cfg, params) / variant
+    logged = {"policy": dataclasses.asdict(cfg), "variant": variant, "world_models": hashes,
+              "model": {"parameters": n_params, "needs": list(model.needs()),
+                        "train_clips": len(train), "val_clips": len(val)}}
+    stage = f"{STAGE}_{variant}"
+    train_cfg = TrainConfig.from_section(cfg, seed=params.base.seed)
+    with atomic_dir(final, overwrite=True) as tmp:
+        result = Trainer(model, train, loss_fn, train_cfg, tmp, stage=stage,
+                         ckpt_dir=ckpt_dir(STAGE, params) / variant,
+                         eval_fn=eval_fn, eval_every=cfg.eval_every, params=logged,
+                         tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
+                         track=track, progress=progress).fit()
+        if last.get("step") != result.step:
+            eval_fn(model, result.step)
+        metrics = {**last["metrics"], "step": result.step, "train_loss": result.loss,
+                   "parameters": n_params}
+        save_policy(model, tmp, {"world_models": hashes, "profile": params.base.profile})
+        write_json_atomic(tmp / METRICS_FILE, metrics)
+    if track and result.run_id is not None:
+        tracker = Tracker(stage, uri=params.tracking.uri, experiment=params.tracking.experiment,
+                          run_id=result.run_id)
+        tracker.set_tag("mowm.model", final)
+        tracker.log_artifact(final / METRICS_FILE)
+        tracker.finish()
+    return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
+            "seconds": time.perf_counter() - t0}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``train-policy`` subcommand."""
+    from mowm.cli import add_params_arg
+
+    p = subparsers.add_parser("train-policy", help="stage 2: one fusion variant's policy")
+    add_params_arg(p)
+    p.add_argument("--variant", required=True, help="a fusion variant of policy.variants")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace, params: Params) -> int:
+    """CLI entry; 0 on success."""
+    s = train_policy(params, args.variant, progress=not args.no_progress)
+    m = s["metrics"]
+    print(f"train-policy {args.variant}: {m['step']} steps, {s['parameters'] / 1e6:.2f}M "
+          f"params, {s['seconds']:.0f} s; val action_mse {m['action_mse']:.4f} (first "
+          f"executed {m['action_mse_first']:.4f}), gripper acc {m['gripper_acc']:.3f} -> "
+          f"{s['out']}")
+    print(json.dumps(m))
+    return 0
+
+
+__all__ = ["evaluate", "register", "run", "train_policy"]

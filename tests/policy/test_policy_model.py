@@ -1,0 +1,163 @@
+"""Tests of mowm.policy.Policy (fusion + head + normalisers), its save/load, and the policy
+params section."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from torch import nn
+
+from mowm.config import ROOT, ParamsError, PolicyConfig, load_params
+from mowm.policy import CONFIG_FILE, Policy, load_policy, save_policy
+from mowm.policy.fusion import FUSIONS
+from mowm.policy.normalize import GRIPPER_DIM
+from tests.policy.policy_helpers import (
+    ACTION_DIM,
+    CHUNK,
+    DIMS,
+    STATE_DIM,
+    B,
+    T,
+    make_inputs,
+    tiny_cfg,
+)
+
+PARAMS, SMOKE = ROOT / "params.yaml", ROOT / "workflow" / "params" / "smoke.yaml"
+
+
+def _policy(variant: str, cfg: PolicyConfig | None = None, seed: int = 0) -> Policy:
+    torch.manual_seed(seed)
+    p = Policy(cfg or tiny_cfg(), variant, **DIMS, T=T, chunk=CHUNK)
+    g = torch.Generator().manual_seed(100)
+    actions = torch.rand(64, ACTION_DIM, generator=g) * 1.2 - 0.6
+    actions[:, GRIPPER_DIM] = torch.where(actions[:, 0] > 0, 1.0, -1.0)
+    p.fit_statistics(actions, torch.randn(32, STATE_DIM, generator=g) * 5)
+    return p
+
+
+def _batch(p: Policy, b: int = B, seed: int = 0) -> dict[str, torch.Tensor]:
+    """Only what the variant needs, plus actions: absent world-model features must be fine."""
+    g = torch.Generator().manual_seed(seed + 50)
+    x = make_inputs(b, seed)
+    out = {k: x[k] for k in p.needs() if k in x}
+    out["robot_obs"] = torch.randn(b, STATE_DIM, generator=g) * 5
+    out["actions"] = torch.rand(b, CHUNK, ACTION_DIM, generator=g) * 1.2 - 0.6
+    return out
+
+
+@pytest.mark.parametrize("name", FUSIONS.names())
+def test_loss_and_sample(name: str) -> None:
+    p = _policy(name)
+    batch = _batch(p)
+    assert set(p.needs()) >= {"text_pooled", "robot_obs"}
+    assert set(p.fusion.needs()) <= set(p.needs())
+    loss = p(batch)
+    assert loss.ndim == 0 and torch.isfinite(loss)
+    loss.backward()
+    for pname, prm in p.named_parameters():
+        assert prm.grad is not None and torch.isfinite(prm.grad).all(), pname
+        assert prm.grad.abs().sum() > 0, f"{name}: {pname} gets an all-zero gradient at init"
+    p.eval()
+    a = p.sample(batch, generator=torch.Generator().manual_seed(0))
+    assert a.shape == (B, CHUNK, ACTION_DIM)
+    lo = p.action_norm.offset - p.action_norm.scale
+    hi = p.action_norm.offset + p.action_norm.scale
+    assert ((a >= lo - 1e-5) & (a <= hi + 1e-5)).all()  # inside the training actions' range
+    s = p.sample(batch, generator=torch.Generator().manual_seed(0), snap=True)
+    assert set(s[..., GRIPPER_DIM].unique().tolist()) <= {-1.0, 1.0}
+    assert torch.equal(s[..., :GRIPPER_DIM], a[..., :GRIPPER_DIM])
+
+
+def test_parameters_are_fusion_and_head_only() -> None:
+    p = _policy("concat")
+    frozen_wm = nn.Linear(3, DIMS["c_low"]).requires_grad_(False)
+    batch = _batch(p)
+    batch["phi_pixel"] = frozen_wm(torch.randn(B, T, DIMS["n_tokens"], 3))
+    p(batch).backward()
+    assert all(prm.grad is None for prm in frozen_wm.parameters())
+    prefixes = {k.split(".")[0] for k in p.state_dict()}
+    assert prefixes == {"fusion", "head", "action_norm", "state_norm"}
+    assert {k.split(".")[0] for k, _ in p.named_parameters()} == {"fusion", "head"}
+
+
+def test_needs_statistics_and_inputs() -> None:
+    torch.manual_seed(0)
+    p = Policy(tiny_cfg(), "pixel_only", **DIMS, T=T, chunk=CHUNK)
+    with pytest.raises(RuntimeError, match="no statistics"):
+        p.loss(_batch(p))
+    p = _policy("pixel_only")
+    batch = _batch(p)
+    with pytest.raises(ValueError, match="robot_obs"):
+        p.loss({k: v for k, v in batch.items() if k != "robot_obs"})
+    with pytest.raises(ValueError, match="actions"):
+        p.loss({k: v for k, v in batch.items() if k != "actions"})
+    with pytest.raises(ValueError, match="needs phi_pixel"):
+        p.sample({k: v for k, v in batch.items() if k != "phi_pixel"})
+    with pytest.raises(ValueError, match="execute_steps"):
+        Policy(tiny_cfg(execute_steps=CHUNK + 1), "concat", **DIMS, T=T, chunk=CHUNK)
+    with pytest.raises(KeyError, match="unknown fusion"):
+        Policy(tiny_cfg(), "mystery", **DIMS, T=T, chunk=CHUNK)
+
+
+@pytest.mark.parametrize("name", ["concat", "none"])
+def test_save_load_round_trip(name: str, tmp_path: Path) -> None:
+    p = _policy(name).eval()
+    batch = _batch(p)
+    want = p.sample(batch, generator=torch.Generator().manual_seed(3))
+    save_policy(p, tmp_path / name, extra={"latent_wm": "abc"})
+    cfg = json.loads((tmp_path / name / CONFIG_FILE).read_text())
+    assert cfg["variant"] == name and cfg["extra"] == {"latent_wm": "abc"}
+    q = load_policy(tmp_path / name)
+    assert not q.training and q.variant == name and q.extra == {"latent_wm": "abc"}
+    assert torch.equal(q.action_norm.scale, p.action_norm.scale) and bool(q.state_norm.fitted)
+    assert torch.equal(q.sample(batch, generator=torch.Generator().manual_seed(3)), want)
+    assert q.cfg.frame_channels == p.cfg.frame_channels
+    with pytest.raises(FileNotFoundError, match="no policy"):
+        load_policy(tmp_path / "absent")
+
+
+def test_policy_params_sections() -> None:
+    d, s = load_params(PARAMS).policy, load_params(PARAMS, SMOKE).policy
+    assert d.variants == ("concat", "cross_attn", "pixel_only", "latent_only", "none",
+                          "adaptive")
+    assert (d.lr, d.weight_decay, d.out) == (1e-4, 0.05, "models/policy")
+    assert d.diffusion_steps_sample <= d.diffusion_steps_train and d.sampler == "ddim"
+    assert s.variants == d.variants and s.dim < d.dim and s.steps < d.steps
+    assert isinstance(s.frame_channels, tuple)
+
+
+@pytest.mark.parametrize("text, key", [
+    ("policy: {diffusion_steps_train: 5, diffusion_steps_sample: 6}\n", "diffusion_steps"),
+    ("policy: {sampler: euler}\n", "policy.sampler"),
+    ("policy: {dim: 30, fusion_heads: 4}\n", "divisible"),
+    ("policy: {variants: []}\n", "policy.variants"),
+    ("policy: {head_layers: 2}\n", "policy.head_layers"),
+])
+def test_bad_policy_params(tmp_path: Path, text: str, key: str) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    with pytest.raises(ParamsError, match=key):
+        load_params(PARAMS, bad)
+
+
+@pytest.mark.parametrize("overlay", [(), (SMOKE,)], ids=["default", "smoke"])
+def test_profiles_build_every_variant(overlay: tuple[Path, ...]) -> None:
+    """Each profile's policy section fits its clips and token grid (smoke: one loss too)."""
+    params = load_params(PARAMS, *overlay)
+    grid, clips = params.tokens.grid or 4, params.clips
+    for v in params.policy.variants:
+        p = Policy(params.policy, v, c_low=40, c_latent=params.encoder.hidden_size, d_text=384,
+                   n_tokens=grid * grid, image_size=clips.image_size, T=clips.T,
+                   chunk=clips.chunk_len)
+        if overlay:
+            x = {"phi_pixel": torch.randn(1, clips.T, grid * grid, 40),
+                 "phi_latent": torch.randn(1, clips.T, grid * grid, params.encoder.hidden_size),
+                 "text_pooled": torch.randn(1, 384), "robot_obs": torch.randn(1, STATE_DIM),
+                 "frame": torch.rand(1, 3, clips.image_size, clips.image_size),
+                 "actions": torch.rand(1, clips.chunk_len, ACTION_DIM) * 2 - 1}
+            p.fit_statistics(x["actions"][0], x["robot_obs"])
+            assert torch.isfinite(p.loss(x))
+            assert p.eval().sample(x).shape == (1, clips.chunk_len, ACTION_DIM)
