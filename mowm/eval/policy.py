@@ -40,6 +40,25 @@ PolicyFactory = Callable[[Any, Params], Policy]
 POLICIES: Registry[PolicyFactory] = Registry("policy")
 """Policy factories ``factory(env, params) -> Policy`` by name."""
 
+POLICY_MODULES: tuple[str, ...] = ("mowm.policy.planner",)
+"""Modules that register further policies when imported (the learned MoWM planners)."""
+
+
+def load_policies() -> list[str]:
+    """Import :data:`POLICY_MODULES`; returns the registered policy names."""
+    import importlib
+
+    for name in POLICY_MODULES:
+        importlib.import_module(name)
+    return POLICIES.names()
+
+
+def factory_identity(factory: PolicyFactory, params: Params) -> str | None:
+    """What decides a chain besides the code (e.g. a hash of trained weights), if the factory
+    says: part of the resume header, so a retrained policy never resumes old chains."""
+    identity = getattr(factory, "identity", None)
+    return None if identity is None else str(identity(params))
+
 
 def factory_needs_images(factory: PolicyFactory) -> bool:
     """Whether a factory's policies need rendered images (true unless it says otherwise)."""
@@ -124,5 +143,5 @@ class ExpertPolicy:
         return action
 
 
-__all__ = ["POLICIES", "Policy", "PolicyFactory", "ExpertPolicy", "factory_needs_images",
-           "instruction_to_task"]
+__all__ = ["POLICIES", "POLICY_MODULES", "ExpertPolicy", "Policy", "PolicyFactory",
+           "factory_identity", "factory_needs_images", "instruction_to_task", "load_policies"]

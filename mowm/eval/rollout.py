@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 from mowm.config import Params
 from mowm.eval.chains import SEQUENCES_DIR, Chain, get_chains
-from mowm.eval.policy import POLICIES
+from mowm.eval.policy import POLICIES, factory_identity, load_policies
 from mowm.eval.results import ResultsLog, atomic_write_json, summarize, summary_lines
 from mowm.eval.worker import ChainRunner, WorkerSpec, init_worker, run_chain
 from mowm.provenance import sources_digest
@@ -95,6 +95,7 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
     num = ev.num_sequences if num_sequences is None else num_sequences
     workers = max(1, ev.workers if workers is None else workers)
     out = Path(out) if out is not None else default_out(policy, scene)
+    load_policies()
     factory = POLICIES.get(policy)
     seq_path, chains = get_chains(scene, num, ev.sequences_seed, ev.chain_length, sequences_dir)
     # the simulator, the evaluator and the policy's own module decide a chain's outcome
@@ -102,6 +103,9 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
     code = sources_digest(["sim/*.py", "eval/*.py", *([policy_file] if policy_file else [])])
     header = {"policy": policy, "scene": scene, "sequences": str(seq_path),
               "ep_len": ev.ep_len, "chain_length": ev.chain_length, "code": code}
+    identity = factory_identity(factory, params)
+    if identity is not None:
+        header["model"] = identity
     spec = WorkerSpec(params=params, policy=policy, policy_module=factory.__module__,
                       scene=scene, ep_len=ev.ep_len, seed=ev.sequences_seed, videos=ev.videos,
                       video_size=ev.video_size, video_dir=str(out / "videos"))
@@ -163,7 +167,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("eval", help="CALVIN-protocol evaluation of a policy",
                               description=__doc__.splitlines()[0])
     add_params_arg(p)
-    p.add_argument("--policy", default="expert", help=f"one of: {', '.join(POLICIES.names())}")
+    p.add_argument("--policy", default="expert",
+                   help="expert, or mowm_<variant> for a trained policy of policy.variants")
     p.add_argument("--scene", default=None, help="scene A|B|C|D (default: eval.scene)")
     p.add_argument("--num-sequences", type=int, default=None,
                    help="chains to evaluate (default: eval.num_sequences)")

@@ -1,0 +1,107 @@
+"""The planner the CALVIN-protocol evaluator runs: MoWM's policy behind CALVIN's interface.
+
+Per chunk (paper 3.2): the static camera's frame (resized to the clips' size as preprocessing
+does) and the instruction go once through the frozen world models a variant needs
+(:class:`~mowm.policy.features.WorldModels`: the same single-pass, fixed-noise features as the
+cache the policy trained on), the policy samples an action chunk (DDIM), and the first
+``policy.execute_steps`` actions are executed, the gripper snapped to CALVIN's exact +-1.
+The sampler's noise is seeded from ``base.seed`` and the robot state, so a chain's outcome does
+not depend on which worker runs it.
+
+Registered in :data:`mowm.eval.policy.POLICIES` as ``mowm_<variant>`` for every fusion variant;
+the model is ``<policy.out>/<profile>/<variant>/``.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+
+from mowm.config import Params
+from mowm.eval.policy import POLICIES
+from mowm.policy.fusion import FUSIONS
+
+PREFIX = "mowm_"
+
+
+def policy_dir(params: Params, variant: str) -> Any:
+    from mowm.paths import model_dir
+
+    return model_dir(params.policy, params) / variant
+
+
+class MoWMPlanner:
+    """``reset()`` / ``step(obs, instruction) -> action`` over a trained policy."""
+
+    needs_images = True
+
+    def __init__(self, env: Any, params: Params, variant: str, device: str = "cpu") -> None:
+        from mowm.policy import load_policy
+        from mowm.policy.features import STREAMS, WorldModels
+
+        self.env, self.params, self.variant = env, params, variant
+        self.policy = load_policy(policy_dir(params, variant), device)
+        self.streams = tuple(s for s in STREAMS if s in self.policy.needs())
+        self.wm = WorldModels(params, self.streams, device)
+        trained = self.policy.extra.get("world_models", {})
+        stale = {k: (trained.get(k), v) for k, v in self.wm.hashes.items() if trained.get(k) != v}
+        if stale:
+            raise ValueError(f"{policy_dir(params, variant)}: trained on other world models "
+                             f"({stale}); rerun cache-features and train-policy")
+        self.execute = params.policy.execute_steps
+        self.size = params.clips.image_size
+        self.queue: list[np.ndarray] = []
+
+    def reset(self) -> None:
+        """Drop the actions left of the current chunk."""
+        self.queue.clear()
+
+    def _generator(self, robot_obs: np.ndarray) -> torch.Generator:
+        key = zlib.crc32(np.round(robot_obs, 5).astype(np.float32).tobytes())
+        return torch.Generator().manual_seed(self.params.base.seed * 1_000_003 + key)
+
+    def plan(self, obs: dict, instruction: str) -> np.ndarray:
+        """A fresh action chunk [chunk, 7] for ``obs`` under ``instruction``."""
+        from mowm.data.clips import resize_image
+
+        img = resize_image(np.asarray(obs["rgb_obs"]["rgb_static"]), self.size)
+        frame = torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1)[None].float() / 255
+        robot_obs = np.asarray(obs["robot_obs"], dtype=np.float32)
+        batch: dict[str, torch.Tensor] = dict(self.wm.features(frame, [instruction]))
+        batch["frame"] = frame
+        batch["text_pooled"] = self.wm.text_inputs([instruction])[2]
+        batch["robot_obs"] = torch.from_numpy(robot_obs)[None]
+        chunk = self.policy.sample(batch, generator=self._generator(robot_obs), snap=True)
+        return chunk[0].cpu().numpy().astype(np.float64)
+
+    def step(self, obs: dict, instruction: str) -> np.ndarray:
+        """The next action of the current chunk (a new chunk when it is used up)."""
+        if not self.queue:
+            self.queue = list(self.plan(obs, instruction)[:self.execute])
+        return self.queue.pop(0)
+
+
+def _factory(variant: str) -> Callable[[Any, Params], MoWMPlanner]:
+    def make(env: Any, params: Params) -> MoWMPlanner:
+        return MoWMPlanner(env, params, variant)
+
+    def identity(params: Params) -> str:
+        """What decides a chain besides the code: the trained policy's files."""
+        from mowm.policy.features import model_hash
+
+        return model_hash(policy_dir(params, variant))
+
+    make.needs_images = True  # type: ignore[attr-defined]
+    make.identity = identity  # type: ignore[attr-defined]
+    make.__qualname__ = f"MoWMPlanner[{variant}]"
+    return make
+
+
+for _name in FUSIONS.names():
+    POLICIES.register(f"{PREFIX}{_name}")(_factory(_name))
+
+__all__ = ["PREFIX", "MoWMPlanner", "policy_dir"]
