@@ -55,6 +55,7 @@ include: "workflow/rules/data.smk"
 include: "workflow/rules/encoders.smk"
 include: "workflow/rules/world_models.smk"
 include: "workflow/rules/eval.smk"
+include: "workflow/rules/policy.smk"
 
 
 rule all:
@@ -63,4 +64,6 @@ rule all:
         f"{config['clips']['root']}/{PROFILE}",
         f"{RESULTS}/eval/expert_{config['eval']['scene']}/results.json",
         LATENT_DECODER,
+        PIXEL_VIZ,
+        expand(f"{RESULTS}/eval/mowm_{{variant}}_{EVAL_SCENE}/results.json", variant=VARIANTS),
     default_target: True

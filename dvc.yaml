@@ -67,9 +67,6 @@ stages:
       - pretrain_encoder
     outs:
       - ${pretrain_encoder.out}/${base.profile}
-    metrics:
-      - ${pretrain_encoder.out}/${base.profile}/probe.json:
-          cache: false
 
   cache_tokens:
     cmd: mowm cache-tokens --no-progress --params params.yaml
@@ -101,9 +98,6 @@ stages:
       - latent_wm
     outs:
       - ${latent_wm.out}/${base.profile}
-    metrics:
-      - ${latent_wm.out}/${base.profile}/metrics.json:
-          cache: false
 
   train_latent_decoder:
     cmd: mowm train-latent-decoder --no-progress --params params.yaml
@@ -120,9 +114,91 @@ stages:
       - latent_decoder
     outs:
       - ${latent_decoder.out}/${base.profile}
-    metrics:
-      - ${latent_decoder.out}/${base.profile}/metrics.json:
-          cache: false
+
+  train_pixel_wm:
+    cmd: mowm train-pixel-wm --no-progress --params params.yaml
+    deps:
+      - ${clips.root}/${base.profile}
+      - ${text.root}/${base.profile}/text_embeddings.npz
+      - mowm/world_models/pixel.py
+      - mowm/world_models/pixel_data.py
+      - mowm/world_models/train_pixel.py
+    params:
+      - base.seed
+      - base.profile
+      - clips.root
+      - pixel_wm
+    outs:
+      - ${pixel_wm.out}/${base.profile}
+
+  visualize_pixel_wm:
+    cmd: mowm visualize-pixel-wm --no-progress --params params.yaml
+    deps:
+      - ${clips.root}/${base.profile}
+      - ${text.root}/${base.profile}/text_embeddings.npz
+      - ${pixel_wm.out}/${base.profile}
+      - mowm/world_models/pixel.py
+      - mowm/world_models/pixel_data.py
+      - mowm/world_models/visualize_pixel.py
+    params:
+      - base.seed
+      - base.profile
+      - pixel_wm
+    outs:
+      - ${pixel_wm.viz_out}/${base.profile}
+
+  cache_features:
+    cmd: mowm cache-features --no-progress --params params.yaml
+    deps:
+      - ${clips.root}/${base.profile}
+      - ${text.root}/${base.profile}/text_embeddings.npz
+      - ${pretrain_encoder.out}/${base.profile}
+      - ${latent_wm.out}/${base.profile}
+      - ${pixel_wm.out}/${base.profile}
+      - mowm/policy/features.py
+    params:
+      - base.seed
+      - base.profile
+      - tokens.grid
+      - features
+    outs:
+      - ${features.root}/${base.profile}
+
+  train_policy:
+    foreach: ${policy.variants}
+    do:
+      cmd: mowm train-policy --variant ${item} --no-progress --params params.yaml
+      deps:
+        - ${features.root}/${base.profile}
+        - ${text.root}/${base.profile}/text_embeddings.npz
+        - mowm/policy
+      params:
+        - base.seed
+        - base.profile
+        - clips
+        - policy
+      outs:
+        - ${policy.out}/${base.profile}/${item}
+
+  rollout_policy:
+    foreach: ${policy.variants}
+    do:
+      cmd: mowm eval --policy mowm_${item} --scene ${eval.scene} --no-progress --out results/eval/mowm_${item}_${eval.scene} --params params.yaml
+      deps:
+        - ${policy.out}/${base.profile}/${item}
+        - mowm/eval
+        - mowm/sim
+        - mowm/policy
+      params:
+        - base.seed
+        - sim
+        - eval
+        - policy.execute_steps
+      outs:
+        - results/eval/mowm_${item}_${eval.scene}/results.jsonl
+      metrics:
+        - results/eval/mowm_${item}_${eval.scene}/results.json:
+            cache: false
 
   eval_expert:
     cmd: mowm eval --policy expert --scene ${eval.scene} --out results/eval/expert_${eval.scene} --params params.yaml
@@ -158,3 +234,17 @@ stages:
     outs:
       - results/sim_report.md
       - results/sim_report.json
+
+# Metrics files inside the stages' directory outputs (DVC does not allow an output inside
+# another): listed here so `dvc metrics show` reads them.
+metrics:
+  - ${pretrain_encoder.out}/${base.profile}/probe.json
+  - ${latent_wm.out}/${base.profile}/metrics.json
+  - ${latent_decoder.out}/${base.profile}/metrics.json
+  - ${pixel_wm.out}/${base.profile}/metrics.json
+  - ${policy.out}/${base.profile}/concat/metrics.json
+  - ${policy.out}/${base.profile}/cross_attn/metrics.json
+  - ${policy.out}/${base.profile}/pixel_only/metrics.json
+  - ${policy.out}/${base.profile}/latent_only/metrics.json
+  - ${policy.out}/${base.profile}/none/metrics.json
+  - ${policy.out}/${base.profile}/adaptive/metrics.json

@@ -63,10 +63,16 @@ def snakemake_steps(*extra: str) -> dict[str, Step]:
     inputs: list[str] = []
     for line in proc.stdout.splitlines():
         if m := re.fullmatch(r"(?:local)?rule (\w+):", line.strip()):
-            cur = None if m.group(1) == "all" else steps.setdefault(m.group(1), Step(m.group(1)))
+            rule = None if m.group(1) == "all" else m.group(1)
+            cur = None if rule is None else steps.setdefault(rule, Step(rule))
             inputs = []
         elif cur is None:
             continue
+        elif m := re.fullmatch(r"\s+wildcards: variant=(\w+)", line):
+            # a job per variant: DVC's foreach stage <rule>@<variant>
+            steps.pop(cur.name, None)  # the placeholder made at the rule line
+            name = f"{rule}@{m.group(1)}"
+            cur = steps.setdefault(name, Step(name, outputs=cur.outputs))
         elif m := re.fullmatch(r"\s+input: (.*)", line):
             inputs = m.group(1).split(", ")
         elif m := re.fullmatch(r"\s+output: (.*)", line):
@@ -114,7 +120,8 @@ def test_same_names(both: tuple[dict[str, Step], dict[str, Step]]) -> None:
     assert smk, "the dry run listed no jobs"
     assert sorted(smk) == sorted(dvc)
     for name in smk:
-        assert re.fullmatch(r"[a-z]+(_[a-z0-9]+)+", name), f"{name}: not snake_case verb_noun"
+        rule = name.split("@")[0]  # <rule>@<variant>: a job of a wildcard rule / foreach stage
+        assert re.fullmatch(r"[a-z]+(_[a-z0-9]+)+", rule), f"{name}: not snake_case verb_noun"
 
 
 def test_same_commands(both: tuple[dict[str, Step], dict[str, Step]]) -> None:

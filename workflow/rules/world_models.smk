@@ -53,3 +53,52 @@ rule train_latent_decoder:
     threads: workflow.cores
     shell:
         "mowm train-latent-decoder --no-progress {params.params} > {log} 2>&1"
+
+
+# The pixel world model G (eq. 1; SVD's UNet with text cross-attention) and its inspection.
+PIXEL_WM = f"{config['pixel_wm']['out']}/{PROFILE}"
+PIXEL_VIZ = f"{config['pixel_wm']['viz_out']}/{PROFILE}"
+PIXEL_CODE = ["mowm/world_models/pixel.py", "mowm/world_models/pixel_data.py"]
+
+
+rule train_pixel_wm:
+    input:
+        clips=CLIPS,
+        text=TEXT,
+        code=PIXEL_CODE + ["mowm/world_models/train_pixel.py"],
+        params=PARAMS_FILES,
+    output:
+        directory(PIXEL_WM),
+    params:
+        params=PARAMS,
+    log:
+        f"logs/train_pixel_wm/{PROFILE}.log",
+    benchmark:
+        f"benchmarks/train_pixel_wm/{PROFILE}.tsv"
+    conda:
+        "../envs/mowm.yaml"
+    threads: workflow.cores
+    shell:
+        "mowm train-pixel-wm --no-progress {params.params} > {log} 2>&1"
+
+
+rule visualize_pixel_wm:
+    input:
+        clips=CLIPS,
+        text=TEXT,
+        pixel_wm=PIXEL_WM,
+        code=PIXEL_CODE + ["mowm/world_models/visualize_pixel.py"],
+        params=PARAMS_FILES,
+    output:
+        directory(PIXEL_VIZ),
+    params:
+        params=PARAMS,
+    log:
+        f"logs/visualize_pixel_wm/{PROFILE}.log",
+    benchmark:
+        f"benchmarks/visualize_pixel_wm/{PROFILE}.tsv"
+    conda:
+        "../envs/mowm.yaml"
+    threads: workflow.cores
+    shell:
+        "mowm visualize-pixel-wm --no-progress {params.params} > {log} 2>&1"
