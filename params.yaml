@@ -93,7 +93,7 @@ latent_wm:                 # `mowm train-latent-wm`: F of eq. 2
   heads: 4
   ffn_mult: 2.67
   dropout: 0.0
-  steps: 800
+  steps: 600
   batch_size: 32
   lr: 0.0005
   final_lr: 0.00001

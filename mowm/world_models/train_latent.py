@@ -1,0 +1,188 @@
+"""``mowm train-latent-wm``: train the latent world model F with eq. 2 (teacher forcing).
+
+Training reads the clips of the training split (scenes A, B, C) from the token and text
+caches; every ``latent_wm.eval_every`` steps and at the end the first ``latent_wm.eval_clips``
+clips of the validation split (the unseen scene D) give
+
+* ``val/l1``: eq. 2 with teacher forcing;
+* ``val/rollout_l1``: L1 of ``F.predict(s_0)`` (T autoregressive steps) against s_1 .. s_T,
+  and per step ``val/rollout_l1_t<i>``;
+* ``val/copy_l1``: the do-nothing baseline, s_0 copied for every step;
+* ``val/rollout_gain`` = 1 - rollout_l1 / copy_l1 (> 0: F beats copying the last frame).
+
+``<latent_wm.out>/<profile>/`` gets ``model.safetensors``, ``model_config.json`` (with the
+encoder hash), ``trainer_state.json`` and ``metrics.json`` (the final validation metrics, a DVC
+metrics file); it is built in a temp sibling directory and renamed, so it is complete or absent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+from mowm.config import Params
+
+if TYPE_CHECKING:  # torch is imported when a stage runs, not when the CLI is built
+    import torch
+
+STAGE = "train_latent_wm"
+METRICS_FILE = "metrics.json"
+EVAL_BATCH = 64
+
+
+def evaluate(model: Any, batch: dict[str, torch.Tensor], batch_size: int = EVAL_BATCH
+             ) -> dict[str, float]:
+    """Teacher-forced eq. 2 L1, rollout L1 (overall and per step) and copy-last L1 over the
+    clips of ``batch`` (``states`` [N, T+1, N_s, D], ``text``, ``text_mask``)."""
+    import torch
+
+    with torch.no_grad():
+        return _evaluate(model, batch, batch_size)
+
+
+def _evaluate(model: Any, batch: dict[str, torch.Tensor], batch_size: int) -> dict[str, float]:
+    was_training = model.training
+    model.eval()
+    n = len(batch["states"])
+    tf = roll = copy = 0.0
+    roll_t: torch.Tensor | None = None
+    for i in range(0, n, batch_size):
+        s = batch["states"][i:i + batch_size]
+        text, mask = batch["text"][i:i + batch_size], batch["text_mask"][i:i + batch_size]
+        w = len(s) / n
+        target = s[:, 1:]
+        tf += w * float((model(s[:, :-1], text, mask) - target).abs().mean())
+        err = (model.predict(s[:, 0], text, mask, steps=target.shape[1]) - target).abs()
+        roll += w * float(err.mean())
+        step_err = err.mean(dim=(0, 2, 3)) * w
+        roll_t = step_err if roll_t is None else roll_t + step_err
+        copy += w * float((s[:, :1] - target).abs().mean())
+    model.train(was_training)
+    out = {"l1": tf, "rollout_l1": roll, "copy_l1": copy,
+           "rollout_gain": 1.0 - roll / copy if copy > 0 else 0.0}
+    assert roll_t is not None
+    out.update({f"rollout_l1_t{t + 1}": float(v) for t, v in enumerate(roll_t)})
+    return out
+
+
+def make_loss() -> Callable[[torch.nn.Module, dict[str, torch.Tensor]], Any]:
+    """The trainer's loss: eq. 2 with teacher forcing (through the model's forward, so DDP
+    sees the call), plus the batch's copy-last L1 for reference."""
+    from mowm.world_models.latent import latent_l1
+
+    def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]) -> Any:
+        s = batch["states"]
+        loss = latent_l1(model(s[:, :-1], batch["text"], batch["text_mask"]), s[:, 1:])
+        copy = (s[:, :1] - s[:, 1:]).abs().mean().detach()
+        return loss, {"l1": loss.detach(), "copy_l1": copy}
+
+    return loss_fn
+
+
+def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool = True,
+                    track: bool = True) -> dict[str, Any]:
+    """Train F on the training split, evaluate on validation, write the model directory.
+
+    ``encoder_hash`` (the frozen encoder's, :func:`mowm.encoders.vjepa.encoder_hash`) is
+    checked against the token caches; None skips the check (tests). Returns a summary.
+    """
+
+    from mowm.data.calvin import atomic_dir
+    from mowm.encoders.text import load_text_embeddings
+    from mowm.paths import ckpt_dir, clips_split, model_dir, text_file, tokens_split
+    from mowm.tracking import Tracker
+    from mowm.train import TrainConfig, Trainer, seed_everything
+    from mowm.train.checkpoint import TRAINER_FILE, write_json_atomic
+    from mowm.world_models.latent import LatentWorldModel, write_model_config
+    from mowm.world_models.latent_data import LatentClips, token_stats
+
+    t0 = time.perf_counter()
+    cfg = params.latent_wm
+    text = load_text_embeddings(text_file(params))
+    kw = {"encoder_hash": encoder_hash, "grid": params.tokens.grid}
+    train = LatentClips(clips_split(params, "training"), tokens_split(params, "training"), text,
+                        **kw)
+    val = LatentClips(clips_split(params, "validation"), tokens_split(params, "validation"),
+                      text, limit=cfg.eval_clips, **kw)
+    if train.T != params.clips.T or val.T != params.clips.T:
+        raise ValueError(f"clips.T is {params.clips.T} but the clips hold T={train.T} "
+                         "(rerun `mowm preprocess`)")
+    if (val.n_tokens, val.dim) != (train.n_tokens, train.dim):
+        raise ValueError(f"{val.cache.path}: tokens {val.n_tokens}x{val.dim} differ from the "
+                         f"training split's {train.n_tokens}x{train.dim}")
+    seed_everything(params.base.seed)
+    model = LatentWorldModel(cfg, train.n_tokens, train.dim, text.dim, train.T, text.max_tokens)
+    model.set_token_stats(*token_stats(train.cache.tokens))
+    n_params = sum(p.numel() for p in model.parameters())
+    val_batch = val.batch()
+    last: dict[str, Any] = {}
+
+    def eval_fn(m: torch.nn.Module, step: int) -> dict[str, float]:
+        last.clear()
+        last.update(step=step, metrics=evaluate(m, val_batch))
+        return last["metrics"]
+
+    final = model_dir(cfg, params)
+    train_cfg = TrainConfig.from_section(cfg, seed=params.base.seed)
+    extra = {"encoder_hash": train.cache.encoder_hash, "grid": train.cache.grid,
+             "stage": STAGE, "profile": params.base.profile}
+    logged = {"latent_wm": dataclasses.asdict(cfg), "tokens": dataclasses.asdict(params.tokens),
+              "clips": dataclasses.asdict(params.clips),
+              "model": {**model.config_dict(), "parameters": n_params,
+                        "train_clips": len(train), "val_clips": len(val)}}
+    with atomic_dir(final, overwrite=True) as tmp:
+        result = Trainer(model, train, make_loss(), train_cfg, tmp, stage=STAGE,
+                         ckpt_dir=ckpt_dir(STAGE, params), eval_fn=eval_fn,
+                         eval_every=cfg.eval_every, params=logged,
+                         tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
+                         track=track, progress=progress).fit()
+        if last.get("step") != result.step:  # resumed past the end: no final eval ran
+            eval_fn(model, result.step)
+        metrics = {**last["metrics"], "step": result.step, "train_loss": result.loss}
+        write_model_config(model, tmp, extra)
+        state = json.loads((tmp / TRAINER_FILE).read_text())
+        write_json_atomic(tmp / TRAINER_FILE, {**state, "model": str(final / "model.safetensors")})
+        write_json_atomic(tmp / METRICS_FILE, metrics)
+    if track and result.run_id is not None:
+        tracker = Tracker(STAGE, uri=params.tracking.uri, experiment=params.tracking.experiment,
+                          run_id=result.run_id)
+        tracker.set_tag("mowm.model", final)
+        for name in (METRICS_FILE, "model_config.json"):
+            tracker.log_artifact(final / name)
+        tracker.finish()
+    return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
+            "train_clips": len(train), "val_clips": len(val),
+            "seconds": time.perf_counter() - t0}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``train-latent-wm`` subcommand."""
+    from mowm.cli import add_params_arg
+
+    p = subparsers.add_parser("train-latent-wm", help="train the latent world model F (eq. 2)")
+    add_params_arg(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace, params: Params) -> int:
+    """CLI entry: tokens checked against the frozen encoder's hash; 0 on success."""
+    from mowm.encoders.vjepa import encoder_hash
+    from mowm.paths import encoder_dir
+
+    s = train_latent_wm(params, encoder_hash=encoder_hash(encoder_dir(params)),
+                        progress=not args.no_progress)
+    m = s["metrics"]
+    print(f"train-latent-wm: {m['step']} steps, {s['parameters'] / 1e6:.2f}M params, "
+          f"{s['train_clips']} train / {s['val_clips']} val clips in {s['seconds']:.0f} s; "
+          f"val l1 {m['l1']:.4f}, rollout_l1 {m['rollout_l1']:.4f} vs copy_l1 "
+          f"{m['copy_l1']:.4f} (gain {m['rollout_gain']:+.1%}) -> {s['out']}")
+    return 0
+
+
+__all__ = ["METRICS_FILE", "STAGE", "evaluate", "make_loss", "register", "run",
+           "train_latent_wm"]
