@@ -1,0 +1,109 @@
+"""Stage 2 end to end on tiny frozen world models: the feature cache agrees with the features a
+rollout computes, a variant trains on it, and the planner drives the real play table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from mowm.config import Params, load_params
+from tests.conftest import ROOT
+
+
+@pytest.fixture(scope="module")
+def stage2(tmp_path_factory: pytest.TempPathFactory, tiny_clips: Path) -> Params:
+    """Params of the smoke profile whose text cache, encoder and both world models are tiny
+    untrained models saved in a temporary directory."""
+    from transformers import VJEPA2Model
+
+    from mowm.encoders.embed import instructions
+    from mowm.encoders.text import encode_text, save_text_embeddings
+    from mowm.encoders.vjepa import build_config
+    from mowm.paths import model_dir, text_file
+    from mowm.world_models.latent import LatentWorldModel, save_latent_wm
+    from mowm.world_models.pixel import PixelWorldModel, save_pixel_wm
+
+    tmp = tmp_path_factory.mktemp("stage2")
+    overlay = tmp / "o.yaml"
+    overlay.write_text(
+        f"base: {{profile: smoke}}\nclips: {{root: {tiny_clips}}}\n"
+        f"text: {{root: {tmp / 'text'}}}\nencoder: {{pretrained: {tmp / 'encoder'}}}\n"
+        f"latent_wm: {{out: {tmp / 'latent_wm'}}}\npixel_wm: {{out: {tmp / 'pixel_wm'}}}\n"
+        f"features: {{root: {tmp / 'features'}, batch_size: 5}}\n"
+        f"policy: {{out: {tmp / 'policy'}, variants: [concat, none]}}\n"
+        f"tracking: {{uri: 'sqlite:///{tmp / 'mlflow.db'}'}}\n")
+    params = load_params(ROOT / "params.yaml", ROOT / "workflow/params/smoke.yaml", overlay)
+    torch.manual_seed(0)
+    text = encode_text(instructions(params), params.text)
+    save_text_embeddings(text_file(params), text)
+    enc = load_params(ROOT / "params.yaml", ROOT / "workflow/params/smoke.yaml").encoder
+    cfg = build_config(enc, params.clips.image_size)
+    VJEPA2Model(cfg).save_pretrained(tmp / "encoder")
+    latent = LatentWorldModel(params.latent_wm, params.tokens.grid ** 2, cfg.hidden_size,
+                              text.dim, params.clips.T, text.max_tokens)
+    torch.nn.init.normal_(latent.head.weight, std=0.02)  # not the copy-last identity
+    save_latent_wm(latent, model_dir(params.latent_wm, params))
+    pixel = PixelWorldModel.build(params.pixel_wm, text_dim=text.dim, T=params.clips.T,
+                                  image_size=params.clips.image_size, grid=params.tokens.grid)
+    save_pixel_wm(pixel, model_dir(params.pixel_wm, params))
+    return params
+
+
+def test_cached_features_equal_online_features(stage2: Params) -> None:
+    from mowm.data.clips import ClipDataset
+    from mowm.paths import clips_split
+    from mowm.policy.features import FeatureCache, WorldModels, cache_features, features_dir
+
+    summary = cache_features(stage2, progress=False)
+    wm = WorldModels(stage2)
+    assert summary["hashes"] == wm.hashes
+    ds = ClipDataset(clips_split(stage2, "validation"))
+    cache = FeatureCache(features_dir(stage2, "validation"), wm.hashes, clips=len(ds))
+    g, n_s = stage2.tokens.grid, stage2.tokens.grid ** 2
+    assert cache.arrays["phi_pixel"].shape == (len(ds), stage2.clips.T, n_s,
+                                               wm.pixel.c_low)
+    assert cache.arrays["phi_latent"].shape == (len(ds), stage2.clips.T, g * g, 48)
+    for i in (0, 3, len(ds) - 1):  # one clip alone, as a rollout sees it
+        online = wm.features(ds[i]["frames"][:1], [ds.anns[int(ds.index["lang_index"][i])]])
+        for s in ("phi_pixel", "phi_latent"):
+            np.testing.assert_allclose(online[s][0].numpy(),
+                                       cache.arrays[s][i].astype(np.float32),
+                                       rtol=2e-2, atol=2e-2 * float(online[s].abs().max()))
+    with pytest.raises(ValueError, match="stale feature cache"):
+        FeatureCache(features_dir(stage2, "validation"), {"pixel_wm": "0" * 16})
+
+
+@pytest.mark.parametrize("variant", ["concat", "none"])
+def test_train_policy_then_plan_in_the_play_table(stage2: Params, variant: str,
+                                                  monkeypatch, tmp_path) -> None:
+    from mowm.eval.policy import POLICIES, load_policies
+    from mowm.eval.worker import make_env
+    from mowm.policy.features import cache_features, features_dir
+    from mowm.policy.train import train_policy
+    from mowm.sim.language import EVAL_ANNOTATIONS
+
+    monkeypatch.chdir(tmp_path)  # checkpoints/ is relative
+    if not (features_dir(stage2, "training") / "meta.json").is_file():
+        cache_features(stage2, progress=False)
+    s = train_policy(stage2, variant, progress=False)
+    assert (s["out"] / "model.safetensors").is_file() and s["metrics"]["step"] == 4
+    assert set(s["metrics"]) >= {"action_mse", "action_mse_first", "gripper_acc"}
+
+    load_policies()
+    env = make_env(stage2, "D", render=True)
+    try:
+        planner = POLICIES.get(f"mowm_{variant}")(env, stage2)
+        obs = env.reset()
+        actions = []
+        for _ in range(stage2.policy.execute_steps + 1):  # crosses a chunk boundary
+            a = planner.step(obs, EVAL_ANNOTATIONS["open_drawer"])
+            assert a.shape == (7,) and np.all(np.isfinite(a)) and abs(a[6]) == 1.0
+            obs, _, _, _ = env.step(a)
+            actions.append(a)
+        planner.reset()
+        assert not planner.queue
+    finally:
+        env.close()
