@@ -1,0 +1,110 @@
+"""``mowm bench policy``: latency of the MoWM planner per chunk and per control step.
+
+For every variant of ``policy.variants``, one planning call (batch 1, what a rollout does) is
+split into its parts, each timed on its own: ``pixel features`` (one UNet pass of G, eq. 3),
+``latent rollout`` (E on the frame, then F's T-step rollout, eq. 2), ``fusion`` (eq. 4-6 or
+the variant's own) and ``denoising`` (the head's DDIM sampling, eq. 7). A variant pays only
+for the world models it reads. Per control step = per chunk / ``policy.execute_steps``. The
+last figures give each variant's step relative to ``pixel_only`` (VPP's cost).
+
+Models have the profile's shapes; their weights are random (latency does not depend on them),
+so the benchmark runs before anything is trained.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import torch
+
+from mowm.bench.core import Figure, benchmark, measure_rate
+from mowm.config import Params
+
+TEXT_DIM = 384
+
+
+def _models(params: Params) -> dict[str, Any]:
+    from transformers import VJEPA2Model
+
+    from mowm.encoders.vjepa import build_config
+    from mowm.world_models.latent import LatentWorldModel
+    from mowm.world_models.pixel import PixelWorldModel
+
+    torch.manual_seed(0)
+    c = params.clips
+    enc = VJEPA2Model(build_config(params.encoder, c.image_size)).eval()
+    n_s = (params.tokens.grid or c.image_size // params.encoder.patch_size) ** 2
+    latent = LatentWorldModel(params.latent_wm, n_s, params.encoder.hidden_size, TEXT_DIM, c.T,
+                              params.text.max_tokens).eval()
+    pixel = PixelWorldModel.build(params.pixel_wm, text_dim=TEXT_DIM, T=c.T,
+                                  image_size=c.image_size, grid=params.tokens.grid or 1).eval()
+    return {"encoder": enc, "latent": latent, "pixel": pixel, "n_s": n_s}
+
+
+@benchmark("policy", "planner latency per variant: pixel features, latent rollout, fusion, "
+                     "denoising")
+def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
+    """All figures of ``mowm bench policy``."""
+    from mowm.encoders.vjepa import encode_frames
+    from mowm.policy import Policy
+    from mowm.policy.features import STREAMS
+
+    quick = bool(getattr(args, "quick", False))
+    seconds, repeats = (0.5, 2) if quick else (2.0, 3)
+    m = _models(params)
+    c, cfg = params.clips, params.policy
+    frame = torch.rand(1, 3, c.image_size, c.image_size)
+    text = torch.randn(1, params.text.max_tokens, TEXT_DIM)
+    mask = torch.ones(1, params.text.max_tokens, dtype=torch.bool)
+    with torch.no_grad():
+        feats = {"phi_pixel": m["pixel"].features(frame, text, mask,
+                                                  torch.Generator().manual_seed(0)),
+                 "phi_latent": m["latent"].predict(encode_frames(m["encoder"], frame,
+                                                                 params.tokens.grid), text, mask)}
+    parts = {
+        "phi_pixel": lambda: m["pixel"].features(frame, text, mask,
+                                                 torch.Generator().manual_seed(0)),
+        "phi_latent": lambda: m["latent"].predict(
+            encode_frames(m["encoder"], frame, params.tokens.grid), text, mask),
+    }
+    names = {"phi_pixel": "pixel features", "phi_latent": "latent rollout"}
+    part_ms: dict[str, float] = {}
+    figs: list[Figure] = []
+    with torch.no_grad():
+        for s in STREAMS:
+            r = measure_rate(parts[s], seconds, repeats)
+            part_ms[s] = 1e3 / r.median
+            figs.append(Figure("world models", f"{names[s]} per chunk", part_ms[s], "ms",
+                               1e3 / max(r.rates), 1e3 / min(r.rates), repeats))
+        step_ms: dict[str, float] = {}
+        for variant in cfg.variants:
+            pol = Policy(cfg, variant, c_low=feats["phi_pixel"].shape[-1],
+                         c_latent=feats["phi_latent"].shape[-1], d_text=TEXT_DIM,
+                         n_tokens=m["n_s"], image_size=c.image_size, T=c.T,
+                         chunk=c.chunk_len).eval()
+            pol.fit_statistics(torch.randn(64, 7), torch.randn(64, 15))
+            batch = {**feats, "frame": frame, "text_pooled": torch.randn(1, TEXT_DIM),
+                     "robot_obs": torch.randn(1, 15)}
+            inputs = {k: batch[k] for k in pol.fusion.needs()}
+            cond = pol.condition(batch)
+            r_f = measure_rate(lambda p=pol, i=inputs: p.fusion(**i), seconds, repeats)
+            r_d = measure_rate(lambda p=pol, cd=cond: p.head.sample(cd), seconds, repeats)
+            wm_ms = sum(part_ms[s] for s in STREAMS if s in pol.needs())
+            chunk_ms = wm_ms + 1e3 / r_f.median + 1e3 / r_d.median
+            step_ms[variant] = chunk_ms / cfg.execute_steps
+            figs += [Figure(variant, "world models (the streams it reads)", wm_ms, "ms"),
+                     Figure(variant, "fusion", 1e3 / r_f.median, "ms"),
+                     Figure(variant, f"denoising ({cfg.diffusion_steps_sample} "
+                                     f"{cfg.sampler} steps)", 1e3 / r_d.median, "ms"),
+                     Figure(variant, "per chunk", chunk_ms, "ms"),
+                     Figure(variant, f"per control step (chunk / {cfg.execute_steps})",
+                            step_ms[variant], "ms")]
+    if "pixel_only" in step_ms:
+        for variant, ms in step_ms.items():
+            figs.append(Figure("relative", f"{variant} step / pixel_only step",
+                               ms / step_ms["pixel_only"], "x"))
+    return figs
+
+
+__all__ = ["measure"]
