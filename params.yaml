@@ -66,11 +66,11 @@ encoder:                   # V-JEPA 2 (transformers VJEPA2Model); crop size = cl
 
 pretrain_encoder:          # `mowm pretrain-encoder`: JEPA objective on the training frames
   out: models/pretrain_encoder
-  steps: 600
+  steps: 300
   batch_size: 32
-  lr: 0.0005
+  lr: 0.00015
   final_lr: 0.00001
-  warmup: 50
+  warmup: 30
   weight_decay: 0.04
   final_weight_decay: 0.04
   checkpoint_every: 100
@@ -149,16 +149,19 @@ pixel_wm:                  # `mowm train-pixel-wm`: G of eq. 1 (SVD UNet + text 
   latent: s2d              # s2d (lossless 4x4 space-to-depth) | pixel (resized) | vae (pretrained)
   latent_factor: 4         # 64 px frames -> a 16x16x48 latent
   scaling_factor: 3.4      # latents x this ~ unit std (frames in [-1, 1] have std 0.29)
-  block_out_channels: [64, 128, 128]  # UNet levels at 16, 8, 4
+  residual: true           # futures as latent(x_t) - latent(x_0): an untrained G copies x_0
+  block_out_channels: [32, 64, 128]   # UNet levels at 16, 8, 4 (8.2M params)
   attention: [false, true, true]      # cross-attention only at the coarse levels
-  num_attention_heads: [2, 4, 4]
+  num_attention_heads: [1, 2, 4]
   layers_per_block: 1
   cross_attention_dim: 128 # text tokens [N_c, 384] are projected to this width
   addition_time_embed_dim: 32
   fps: 7                   # added_time_ids (fps - 1, motion_bucket_id, noise_aug_strength) as SVD
   motion_bucket_id: 127
   noise_aug_strength: 0.02 # conditioning-frame noise at inference
-  p_mean: 0.7              # training sigma ~ logN(p_mean, p_std^2) (SVD fine-tuning)
+  p_mean: 3.0              # training sigma ~ logN(p_mean, p_std^2); SVD fine-tuning: 0.7. Higher
+                           # trains the high-noise single pass of features() (one-step gain, scene
+                           # D, 300 steps: 5% at 0.7, 11% at 2.0, 14% at 3.0)
   p_std: 1.6
   cond_aug_mean: -3.0      # training conditioning-frame noise ~ logN(mean, std^2)
   cond_aug_std: 0.5
@@ -166,16 +169,16 @@ pixel_wm:                  # `mowm train-pixel-wm`: G of eq. 1 (SVD UNet + text 
   sigma_max: 700.0
   sample_steps: 25
   feature_sigma: 700.0     # the single features() pass (eq. 3) at the highest noise, as VPP
-  feature_blocks: [0, 1, 2]  # up-blocks hooked: C_low = 128 + 128 + 64
-  steps: 200
-  batch_size: 8
+  feature_blocks: [0, 1, 2]  # up-blocks hooked: C_low = 128 + 64 + 32 = 224
+  steps: 400
+  batch_size: 8            # clips of T+1 frames
   lr: 0.001
   final_lr: 0.00001
   warmup: 20
   weight_decay: 0.0
-  checkpoint_every: 50
+  checkpoint_every: 100
   log_every: 10
-  eval_every: 50
+  eval_every: 100
   eval_clips: 64           # scene D clips of the one-step metrics
   strip_clips: 4           # visualize-pixel-wm: PNG strips
   sample_clips: 16         # visualize-pixel-wm: clips of the sampled metrics

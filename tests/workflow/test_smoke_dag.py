@@ -53,16 +53,29 @@ def test_smoke_dag(workflow_copy: Callable[[], Path]) -> None:
     for split in ("training", "validation"):
         assert (wf / "data" / "tokens" / profile / split / "tokens.npy").is_file(), split
     probe = json.loads((wf / "models" / "pretrain_encoder" / profile / "probe.json").read_text())
-    assert {"r2_pretrained", "r2_random"} <= set(probe)
+    assert {"r2"} <= set(probe["pretrained"]) and {"r2"} <= set(probe["random"])
     wm = json.loads((wf / "models" / "latent_wm" / profile / "metrics.json").read_text())
     assert wm["rollout_l1"] > 0 and wm["copy_l1"] > 0
     assert (wf / "models" / "latent_decoder" / profile / "strip.png").is_file()
     assert (wf / "mlflow.db").is_file()  # the runs went to the copy's store
 
+    # the pixel world model, the shared features, and every variant trained and rolled out
+    assert (wf / "models" / "pixel_wm" / profile / "metrics.json").is_file()
+    assert list((wf / "results" / "visualize_pixel_wm" / profile).glob("*.png"))
+    variants = yaml.safe_load((ROOT / "params.yaml").read_text())["policy"]["variants"]
+    for v in variants:
+        assert (wf / "models" / "policy" / profile / v / "model.safetensors").is_file(), v
+        r = json.loads((wf / "results" / profile / "eval" / f"mowm_{v}_{scene}" /
+                        "results.json").read_text())
+        assert r["num_sequences"] == smoke["eval"]["num_sequences"], v
+
     # every rule that ran left its log, and the heavy ones a benchmark
     for rule, stem in (("generate_sim_data", profile), ("eval_expert", f"{profile}_{scene}"),
                        ("pretrain_encoder", profile), ("cache_tokens", profile),
-                       ("train_latent_wm", profile), ("train_latent_decoder", profile)):
+                       ("train_latent_wm", profile), ("train_latent_decoder", profile),
+                       ("train_pixel_wm", profile), ("cache_features", profile),
+                       *((r, f"{profile}_{v}") for r in ("train_policy", "rollout_policy")
+                         for v in variants)):
         assert (wf / "logs" / rule / f"{stem}.log").is_file(), rule
         assert (wf / "benchmarks" / rule / f"{stem}.tsv").is_file(), rule
     assert (wf / "logs" / "embed_text" / f"{profile}.log").is_file()

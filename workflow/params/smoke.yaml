@@ -8,6 +8,7 @@ data:
   val_episodes_per_scene: 1
 eval:
   num_sequences: 4
+  ep_len: 90               # short subtasks: the untrained smoke policies fail them all
   videos: 1
 sim_report:
   starts: 2
