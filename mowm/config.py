@@ -297,9 +297,10 @@ class PixelWMConfig(TrainSection):
     latent_factor: int = 4
     scaling_factor: float = 3.4  # s2d / pixel latents times this: about unit std (SVD's VAE has
     # its own, 0.18215); the default's frames in [-1, 1] have std 0.29
-    block_out_channels: tuple[int, ...] = (64, 128, 128)
+    residual: bool = False  # futures as latent(x_t) - latent(x_0): the zero latent copies x_0
+    block_out_channels: tuple[int, ...] = (32, 64, 128)
     attention: tuple[bool, ...] = (False, True, True)  # cross-attention at this UNet level
-    num_attention_heads: tuple[int, ...] = (2, 4, 4)
+    num_attention_heads: tuple[int, ...] = (1, 2, 4)
     layers_per_block: int = 1
     cross_attention_dim: int = 128  # text tokens are projected to this width
     addition_time_embed_dim: int = 32
@@ -332,6 +333,9 @@ class PixelWMConfig(TrainSection):
         if (self.latent == "vae") != bool(self.pretrained):
             raise ParamsError("pixel_wm: latent vae goes with a pretrained SVD dir, and a "
                               "pretrained dir with latent vae")
+        if self.residual and self.pretrained:
+            raise ParamsError("pixel_wm.residual: SVD's pretrained UNet predicts absolute "
+                              "latents; residual is for the small UNet trained here")
         if self.latent_factor < 1 or not self.feature_blocks:
             raise ParamsError("pixel_wm: latent_factor must be >= 1 and feature_blocks non-empty")
         if not 0 < self.sigma_min < self.sigma_max or self.feature_sigma <= 0:

@@ -170,3 +170,12 @@ def test_config_flag_is_refused() -> None:
                          cwd=ROOT)
     assert proc.returncode != 0
     assert "--config is not handed on" in proc.stdout
+
+
+def test_dvc_metrics_list_every_variant() -> None:
+    """dvc.yaml's top-level metrics name each variant's metrics file (DVC forbids declaring a
+    file inside a directory output as a stage's metric)."""
+    dvc = yaml.safe_load((ROOT / "dvc.yaml").read_text())
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    for v in params["policy"]["variants"]:
+        assert f"${{policy.out}}/${{base.profile}}/{v}/metrics.json" in dvc["metrics"], v

@@ -99,6 +99,8 @@ def test_missing_pretrained_dir_is_one_clear_error(tmp_path) -> None:
         PixelWMConfig(latent="vae")
     with pytest.raises(ParamsError, match="one entry per UNet level"):
         PixelWMConfig(attention=(True,))
+    with pytest.raises(ParamsError, match="residual"):
+        PixelWMConfig(pretrained="/svd", latent="vae", residual=True)
 
 
 def test_added_time_ids_are_svds() -> None:
@@ -167,6 +169,7 @@ def test_features_shapes_channels_and_resize_of_the_hooked_up_blocks() -> None:
     again = m.features(frame, text, mask, torch.Generator().manual_seed(5))
     other = m.features(frame, text, mask, torch.Generator().manual_seed(6))
     assert torch.equal(phi, again) and not torch.allclose(phi, other)
+    assert m.features(frame, text, mask, grid=3).shape == (3, T, 9, m.c_low)
     only = tiny(dataclasses.replace(TINY, feature_blocks=(1,)))
     assert only.features(frame, text, mask).shape == (3, T, GRID * GRID, 32)
 
@@ -192,3 +195,35 @@ def test_loss_sample_and_save_load_round_trip(tmp_path) -> None:
                                                       torch.Generator().manual_seed(0)), one)
     with pytest.raises(FileNotFoundError, match="train-pixel-wm"):
         load_pixel_wm(tmp_path / "absent")
+
+
+def test_residual_latents_make_an_untrained_model_copy_the_first_frame() -> None:
+    m = tiny(dataclasses.replace(TINY, residual=True))
+    frame, text, mask = inputs(2)
+    clips = torch.rand(2, T + 1, 3, SIZE, SIZE)
+    z = m.encode_frames(clips[:, 1:], clips[:, 0])
+    torch.testing.assert_close(z, torch.nn.functional.pixel_unshuffle(
+        (clips[:, 1:] - clips[:, :1]) * 2, 2) * m.codec.scaling_factor)
+    torch.testing.assert_close(m.decode_latents(z, clips[:, 0]), clips[:, 1:])
+    one = m.predict_one_step(frame, text, mask, torch.Generator().manual_seed(0))
+    # c_skip * z_noisy ~ sqrt(s^2+1) / (s^2+1) * noise: a few 1e-4 at sigma 700
+    torch.testing.assert_close(one, frame[:, None].expand_as(one), atol=5e-3, rtol=0)
+
+
+def test_sampler_with_an_oracle_unet_returns_the_target() -> None:
+    """SVD's Euler sampler (diffusers) and our preconditioning agree: a UNet answering the true
+    v of a fixed future makes ``sample`` return exactly that future."""
+    m = tiny(dataclasses.replace(TINY, residual=True))
+    frame, text, mask = inputs(2)
+    future = torch.rand(2, T, 3, SIZE, SIZE)
+    z0 = m.encode_frames(future, frame).double()
+
+    def oracle(x, t, encoder_hidden_states=None, added_time_ids=None, return_dict=False):
+        sigma = torch.exp(4 * t[0].double())  # t = c_noise = log(sigma) / 4
+        z = x[:, :, :z0.shape[2]].double() * (sigma ** 2 + 1).sqrt()  # undo c_in
+        return (v_target(z0, (z - z0) / sigma, sigma).float(),)
+
+    m.unet.forward = oracle
+    for steps in (3, 25):
+        out = m.sample(frame, text, mask, steps=steps, generator=torch.Generator().manual_seed(0))
+        torch.testing.assert_close(out, future, atol=1e-5, rtol=0)

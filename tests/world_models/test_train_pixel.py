@@ -66,7 +66,7 @@ def test_train_then_visualize(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     assert again["metrics"] == metrics and again["run_id"] == s["run_id"]
     assert ckpt_dir(STAGE, params).is_dir()
 
-    v = visualize_pixel_wm(params)
+    v = visualize_pixel_wm(params, progress=False)
     viz = Path(params.pixel_wm.viz_out) / params.base.profile
     assert v["out"] == viz and [p.name for p in v["pngs"]] == ["clip_00.png", "clip_01.png"]
     from PIL import Image
@@ -88,7 +88,7 @@ def test_cli_and_clear_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
             str(ROOT / "workflow" / "params" / "smoke.yaml"), "--params", str(overlay)]
     assert main(["train-pixel-wm", *args, "--no-progress"]) == 1  # no data yet
     assert "embed-text" in capsys.readouterr().err
-    assert main(["visualize-pixel-wm", *args]) == 1
+    assert main(["visualize-pixel-wm", *args, "--no-progress"]) == 1
     assert "train-pixel-wm" in capsys.readouterr().err
     make_data(smoke_params(mlflow_uri), n_train=8, n_val=4)
     assert main(["train-pixel-wm", *args, "--no-progress"]) == 0

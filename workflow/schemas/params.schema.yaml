@@ -211,6 +211,7 @@ properties:
       latent: {type: string, enum: [s2d, pixel, vae]}
       latent_factor: {type: integer, minimum: 1}
       scaling_factor: {type: number, exclusiveMinimum: 0}
+      residual: {type: boolean}
       block_out_channels: {type: array, items: {type: integer, minimum: 32, multipleOf: 32}, minItems: 1}
       attention: {type: array, items: {type: boolean}, minItems: 1}
       num_attention_heads: {type: array, items: {type: integer, minimum: 1}, minItems: 1}

@@ -1,0 +1,258 @@
+"""``mowm pretrain-encoder``: JEPA pre-training of the small V-JEPA 2 (default / smoke only).
+
+Trains :class:`~mowm.encoders.jepa.JEPA` with the shared trainer on the stills of the training
+split's frame store (``<clips>/training/frames.npy``); ``val/loss`` is the JEPA loss on
+validation-split frames with fixed masks. Then it writes ``<model_dir>/`` (=
+``<pretrain_encoder.out>/<profile>/``):
+
+* ``encoder/``: a ``VJEPA2Model`` ``save_pretrained`` dir holding the EMA target encoder (as
+  V-JEPA releases and evaluates its encoders) and the predictor, what ``cache_tokens`` loads;
+* ``probe.json``: held-out R^2 of a linear probe from the frozen pooled tokens to ``scene_obs``
+  (:mod:`mowm.encoders.probe`) for the pre-trained encoder and for a randomly initialised one
+  of the same config (the pre-training's own seed-``base.seed`` initialisation), so the gain
+  of pre-training is measured; both are logged to the stage's MLflow run as
+  ``probe/r2_pretrained`` and ``probe/r2_random``;
+* the trainer's ``model.safetensors`` (the whole JEPA module) and ``trainer_state.json``.
+
+Everything is written into a temp sibling directory renamed into place at the end, so a failure
+leaves no partial ``<model_dir>``; checkpoints (``checkpoints/pretrain_encoder/<profile>``)
+survive a kill and the next run resumes. With ``encoder.pretrained`` set (the paper profile's
+frozen ViT-g) there is nothing to pre-train and the stage refuses.
+
+A thin CLI module: building the parser of ``mowm`` does not import torch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from mowm.config import Params
+
+STAGE = "pretrain_encoder"
+ENCODER_DIR = "encoder"
+PROBE_FILE = "probe.json"
+EVAL_FRAMES = 128  # validation frames of val/loss
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``pretrain-encoder`` subcommand."""
+    from mowm.cli import add_params_arg
+
+    p = subparsers.add_parser("pretrain-encoder",
+                              help="JEPA pre-training of the small V-JEPA 2 encoder + probe")
+    add_params_arg(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace, params: Params) -> int:
+    """CLI entry: pre-train, probe, print the summary; 0 on success."""
+    summary = pretrain_encoder(params, progress=not args.no_progress)
+    pre, rnd = summary["probe"]["pretrained"]["r2"], summary["probe"]["random"]["r2"]
+    print(f"pretrain-encoder: {summary['steps']} steps, final loss {summary['loss']:.4f}; "
+          f"probe R^2 to scene_obs (held out): pre-trained {pre:.3f}, random init {rnd:.3f}")
+    print(f"pretrain-encoder: wrote {summary['model_dir']}")
+    return 0
+
+
+# ------------------------------------------------------------------------------ data
+class FrameDataset:
+    """The stills of a clips split's frame store: item ``i`` is float [3, H, W] in [0, 1]
+    (row ``i`` of ``frames.npy``); :attr:`scene_obs` [F, 24] is the index's per-row state."""
+
+    def __init__(self, split_dir: str | os.PathLike[str]) -> None:
+        import numpy as np
+
+        from mowm.data.clips import FRAMES_FILE, load_index
+        from mowm.data.safe_npy import DatasetError
+
+        self.path = Path(split_dir)
+        index, self.meta = load_index(self.path)
+        self.scene_obs = index["scene_obs"]
+        try:
+            self.frames = np.load(self.path / FRAMES_FILE, mmap_mode="r")
+        except (OSError, ValueError) as e:
+            raise DatasetError(self.path / FRAMES_FILE, f"unreadable frame store ({e})") from None
+        if self.frames.ndim != 4 or self.frames.shape[-1] != 3 or self.frames.dtype != np.uint8:
+            raise DatasetError(self.path / FRAMES_FILE, f"{self.frames.dtype}"
+                               f"{self.frames.shape} is not uint8 [F, H, W, 3]")
+        if len(self.scene_obs) != len(self.frames):
+            raise DatasetError(self.path, f"{len(self.frames)} frames but "
+                               f"{len(self.scene_obs)} scene_obs rows")
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, i: int) -> Any:
+        import numpy as np
+        import torch
+
+        return torch.from_numpy(np.array(self.frames[i])).permute(2, 0, 1).float().div_(255.0)
+
+
+def _open(params: Params, split: str) -> FrameDataset:
+    from mowm.data.safe_npy import DatasetError
+    from mowm.paths import clips_split
+
+    ds = FrameDataset(clips_split(params, split))
+    size = params.clips.image_size
+    if ds.frames.shape[1:3] != (size, size):
+        raise DatasetError(ds.path, f"frames are {ds.frames.shape[1]}x{ds.frames.shape[2]}, "
+                                    f"clips.image_size is {size}; rerun `mowm preprocess`")
+    return ds
+
+
+def make_eval_fn(frames: Any, batch_size: int, seed: int) -> Any:
+    """``eval_fn`` of the trainer: the JEPA loss on ``frames`` (float [N, 3, H, W]) with masks
+    drawn once from ``seed``, so every evaluation scores the same problem."""
+    import torch
+
+    from mowm.encoders.jepa import sample_block_masks
+
+    batches = list(torch.split(frames, batch_size))
+    gen = torch.Generator().manual_seed(seed)
+    masks: list[Any] = []
+
+    def eval_fn(model: Any, step: int) -> dict[str, float]:
+        if not masks:
+            masks.extend(sample_block_masks(len(b), model.grid, model.mask_ratio,
+                                            model.mask_blocks, gen) for b in batches)
+        total, std = 0.0, 0.0
+        for b, m in zip(batches, masks, strict=True):
+            loss, metrics = model(b, masks=m)
+            total += float(loss) * len(b)
+            std += metrics["pred_std"] * len(b)
+        n = sum(len(b) for b in batches)
+        return {"loss": total / n, "pred_std": std / n}
+
+    return eval_fn
+
+
+# ----------------------------------------------------------------------------- probe
+def run_probe(params: Params, encoder_path: Path, ds: FrameDataset) -> dict[str, Any]:
+    """Linear probe of the saved encoder and of a seed-``base.seed`` random init of the same
+    config, on ``pretrain_encoder.probe_frames`` frames of ``ds`` spread over the split."""
+    import torch
+    from transformers import VJEPA2Model
+
+    from mowm.encoders.probe import probe_r2, probe_rows, token_features
+    from mowm.encoders.vjepa import encoder_hash, load_encoder
+
+    sec, grid = params.pretrain_encoder, params.tokens.grid
+    rows = probe_rows(len(ds), sec.probe_frames)
+    frames, targets = ds.frames[rows], ds.scene_obs[rows]
+    pretrained = load_encoder(encoder_path)
+    torch.manual_seed(params.base.seed)
+    random_init = VJEPA2Model(pretrained.config).eval()
+    out: dict[str, Any] = {"split": ds.path.name, "frames": len(rows), "grid": grid,
+                           "target": "scene_obs", "encoder_hash": encoder_hash(encoder_path)}
+    for name, model in (("pretrained", pretrained), ("random", random_init)):
+        feats = token_features(model, frames, grid)
+        out[name] = probe_r2(feats, targets, ridge=sec.probe_ridge).as_dict()
+    return out
+
+
+# ----------------------------------------------------------------------------- stage
+def _replace_dir(tmp: Path, final: Path) -> None:
+    """Rename ``tmp`` to ``final``, replacing an older ``final`` (moved aside, then removed)."""
+    old = final.with_name(f".{final.name}.old-{os.getpid()}")
+    if final.exists():
+        if old.exists():
+            shutil.rmtree(old)
+        os.rename(final, old)
+    try:
+        os.rename(tmp, final)
+    except BaseException:
+        if old.exists():
+            os.rename(old, final)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale(final: Path) -> None:
+    """Remove temp / old siblings of ``final`` left by killed runs (their pid is gone)."""
+    pattern = re.compile(rf"\.{re.escape(final.name)}\.(?:tmp|old)-(\d+)")
+    for p in final.parent.iterdir():
+        m = pattern.fullmatch(p.name)
+        if m and (int(m[1]) == os.getpid() or not _pid_alive(int(m[1]))):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def pretrain_encoder(params: Params, *, progress: bool = True,
+                     track: bool = True) -> dict[str, Any]:
+    """The stage (see the module docstring); returns the summary written to ``probe.json``
+    plus ``steps``, ``loss``, ``model_dir`` and ``run_id``."""
+    if params.encoder.pretrained:
+        raise ValueError(f"encoder.pretrained is set ({params.encoder.pretrained}): that "
+                         "encoder is loaded frozen, there is nothing to pre-train; "
+                         "pretrain_encoder runs only in profiles without encoder.pretrained")
+    import torch
+
+    from mowm.encoders.jepa import JEPA, jepa_loss
+    from mowm.encoders.probe import probe_rows
+    from mowm.encoders.vjepa import build_config
+    from mowm.paths import ckpt_dir, model_dir
+    from mowm.tracking import Tracker
+    from mowm.train import TrainConfig, Trainer, seed_everything
+    from mowm.train.checkpoint import write_json_atomic
+
+    sec, seed = params.pretrain_encoder, params.base.seed
+    train, val = _open(params, "training"), _open(params, "validation")
+    val_frames = torch.stack([val[int(i)] for i in probe_rows(len(val), EVAL_FRAMES)])
+    config = build_config(params.encoder, params.clips.image_size)
+    seed_everything(seed)
+    model = JEPA(config, mask_ratio=sec.mask_ratio, mask_blocks=sec.mask_blocks,
+                 ema_start=sec.ema_start, ema_end=sec.ema_end, total_steps=sec.steps)
+    final = model_dir(sec, params)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale(final)
+    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
+    tmp.mkdir()
+    try:
+        logged = {k: asdict(getattr(params, k))
+                  for k in ("base", "clips", "encoder", "pretrain_encoder", "tokens")}
+        trainer = Trainer(model, train, jepa_loss, TrainConfig.from_section(sec, seed=seed), tmp,
+                          stage=STAGE, ckpt_dir=ckpt_dir(STAGE, params),
+                          eval_fn=make_eval_fn(val_frames, sec.batch_size, seed),
+                          eval_every=sec.checkpoint_every, params=logged,
+                          tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
+                          track=track, progress=progress)
+        result = trainer.fit()
+        model.save_encoder(tmp / ENCODER_DIR)
+        summary = run_probe(params, tmp / ENCODER_DIR, train)
+        write_json_atomic(tmp / PROBE_FILE, summary)
+        _replace_dir(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if track and result.run_id is not None:
+        tracker = Tracker(STAGE, uri=params.tracking.uri, experiment=params.tracking.experiment,
+                          run_id=result.run_id)
+        pre, rnd = summary["pretrained"]["r2"], summary["random"]["r2"]
+        tracker.log_metrics({"probe/r2_pretrained": pre, "probe/r2_random": rnd,
+                             "probe/r2_gain": pre - rnd}, result.step)
+        tracker.set_tag("mowm.model", final / ENCODER_DIR)
+        tracker.log_artifact(final / PROBE_FILE)
+        tracker.finish()
+    return {"probe": summary, "steps": result.step, "loss": result.loss,
+            "model_dir": str(final), "run_id": result.run_id}
+
+
+__all__ = ["ENCODER_DIR", "PROBE_FILE", "STAGE", "FrameDataset", "make_eval_fn",
+           "pretrain_encoder", "register", "run", "run_probe"]

@@ -1,0 +1,165 @@
+"""``mowm train-pixel-wm``: fine-tune / train the pixel world model G with eq. 1.
+
+Training reads the clips of the training split (scenes A, B, C) with their instruction tokens
+from the text cache. Every ``pixel_wm.eval_every`` steps and at the end, ``pixel_wm.eval_clips``
+clips spread over the validation split (the unseen scene D) give
+
+* ``val/onestep_mse``: MSE in [0, 1] pixels of the single-pass prediction of :meth:`features`
+  (one UNet pass at ``feature_sigma`` from seeded noise) against the T future frames, and per
+  step ``val/onestep_mse_t<i>``;
+* ``val/copy_mse``: the do-nothing baseline, x_0 copied for every future frame;
+* ``val/onestep_gain`` = 1 - onestep_mse / copy_mse (> 0: G beats copying the first frame);
+* ``val/loss``: eq. 1 on those clips (seeded).
+
+``<pixel_wm.out>/<profile>/`` gets ``model.safetensors``, ``model_config.json``,
+``trainer_state.json`` and ``metrics.json`` (the final validation metrics, a DVC metrics file);
+it is built in a temp sibling directory and renamed, so it is complete or absent. Checkpoints
+(and resume) live in ``checkpoints/train_pixel_wm/<profile>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from typing import Any
+
+import torch
+
+from mowm.config import Params
+
+STAGE = "train_pixel_wm"
+METRICS_FILE = "metrics.json"
+EVAL_BATCH = 32
+EVAL_SEED = 1234
+
+
+@torch.no_grad()
+def evaluate(model: Any, batch: dict[str, torch.Tensor], batch_size: int = EVAL_BATCH,
+             seed: int = EVAL_SEED) -> dict[str, float]:
+    """One-step MSE (overall and per future step), copy-first MSE and eq. 1 loss over the clips
+    of ``batch`` (``frames`` [N, T+1, 3, H, W], ``text``, ``text_mask``), seeded noise."""
+    was = model.training
+    model.eval()
+    gen = torch.Generator().manual_seed(seed)
+    n = len(batch["frames"])
+    one = copy = loss = 0.0
+    per_t: torch.Tensor | None = None
+    for i in range(0, n, batch_size):
+        f = batch["frames"][i:i + batch_size]
+        text, mask = batch["text"][i:i + batch_size], batch["text_mask"][i:i + batch_size]
+        w = len(f) / n
+        pred = model.predict_one_step(f[:, 0], text, mask, gen)
+        err = (pred - f[:, 1:]) ** 2
+        one += w * float(err.mean())
+        t_err = err.mean(dim=(0, 2, 3, 4)) * w
+        per_t = t_err if per_t is None else per_t + t_err
+        copy += w * float(((f[:, :1] - f[:, 1:]) ** 2).mean())
+        loss += w * float(model(f, text, mask, gen))
+    model.train(was)
+    assert per_t is not None
+    out = {"onestep_mse": one, "copy_mse": copy, "loss": loss,
+           "onestep_gain": 1.0 - one / copy if copy > 0 else 0.0}
+    out.update({f"onestep_mse_t{t + 1}": float(v) for t, v in enumerate(per_t)})
+    return out
+
+
+def make_loss() -> Callable[[torch.nn.Module, dict[str, torch.Tensor]], Any]:
+    """The trainer's loss: eq. 1 through the model's forward (so DDP sees the call)."""
+
+    def loss_fn(model: torch.nn.Module, batch: dict[str, torch.Tensor]) -> Any:
+        return model(batch["frames"], batch["text"], batch["text_mask"])
+
+    return loss_fn
+
+
+def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
+                   ) -> dict[str, Any]:
+    """Train G on the training split, evaluate on validation, write the model directory."""
+    from mowm.data.calvin import atomic_dir
+    from mowm.encoders.text import load_text_embeddings
+    from mowm.paths import ckpt_dir, clips_split, model_dir, text_file
+    from mowm.tracking import Tracker
+    from mowm.train import TrainConfig, Trainer, seed_everything
+    from mowm.train.checkpoint import TRAINER_FILE, write_json_atomic
+    from mowm.world_models.pixel import CONFIG_FILE, PixelWorldModel, write_model_config
+    from mowm.world_models.pixel_data import PixelClips
+
+    t0 = time.perf_counter()
+    cfg = params.pixel_wm
+    text = load_text_embeddings(text_file(params))
+    train = PixelClips(clips_split(params, "training"), text)
+    val = PixelClips(clips_split(params, "validation"), text, limit=cfg.eval_clips)
+    if train.T != params.clips.T or val.T != params.clips.T:
+        raise ValueError(f"clips.T is {params.clips.T} but the clips hold T={train.T} "
+                         "(rerun `mowm preprocess`)")
+    grid = params.tokens.grid or train.image_size // cfg.latent_factor
+    seed_everything(params.base.seed)
+    model = PixelWorldModel.build(cfg, text_dim=text.dim, T=train.T, image_size=train.image_size,
+                                  grid=grid)
+    n_params = sum(p.numel() for p in model.parameters() if p.requires_grad)
+    val_batch = val.batch()
+    last: dict[str, Any] = {}
+
+    def eval_fn(m: torch.nn.Module, step: int) -> dict[str, float]:
+        last.clear()
+        last.update(step=step, metrics=evaluate(m, val_batch))
+        return last["metrics"]
+
+    final = model_dir(cfg, params)
+    train_cfg = TrainConfig.from_section(cfg, seed=params.base.seed)
+    extra = {"stage": STAGE, "profile": params.base.profile, "text_encoder": text.encoder}
+    logged = {"pixel_wm": dataclasses.asdict(cfg), "clips": dataclasses.asdict(params.clips),
+              "model": {"parameters": n_params, "c_low": model.c_low, "grid": grid,
+                        "latent": model.codec.kind, "train_clips": len(train),
+                        "val_clips": len(val)}}
+    with atomic_dir(final, overwrite=True) as tmp:
+        result = Trainer(model, train, make_loss(), train_cfg, tmp, stage=STAGE,
+                         ckpt_dir=ckpt_dir(STAGE, params), eval_fn=eval_fn,
+                         eval_every=cfg.eval_every, params=logged,
+                         tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
+                         track=track, progress=progress).fit()
+        if last.get("step") != result.step:  # resumed past the end: no final eval ran
+            eval_fn(model, result.step)
+        metrics = {**last["metrics"], "step": result.step, "train_loss": result.loss}
+        write_model_config(model, tmp, extra)
+        state = json.loads((tmp / TRAINER_FILE).read_text())
+        write_json_atomic(tmp / TRAINER_FILE, {**state, "model": str(final / "model.safetensors")})
+        write_json_atomic(tmp / METRICS_FILE, metrics)
+    if track and result.run_id is not None:
+        tracker = Tracker(STAGE, uri=params.tracking.uri, experiment=params.tracking.experiment,
+                          run_id=result.run_id)
+        tracker.set_tag("mowm.model", final)
+        for name in (METRICS_FILE, CONFIG_FILE):
+            tracker.log_artifact(final / name)
+        tracker.finish()
+    return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
+            "train_clips": len(train), "val_clips": len(val), "c_low": model.c_low,
+            "seconds": time.perf_counter() - t0}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``train-pixel-wm`` subcommand."""
+    from mowm.cli import add_params_arg
+
+    p = subparsers.add_parser("train-pixel-wm", help="train the pixel world model G (eq. 1)")
+    add_params_arg(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace, params: Params) -> int:
+    """CLI entry; 0 on success."""
+    s = train_pixel_wm(params, progress=not args.no_progress)
+    m = s["metrics"]
+    print(f"train-pixel-wm: {m['step']} steps, {s['parameters'] / 1e6:.2f}M params, "
+          f"{s['train_clips']} train / {s['val_clips']} val clips in {s['seconds']:.0f} s; "
+          f"val onestep_mse {m['onestep_mse']:.5f} vs copy_mse {m['copy_mse']:.5f} "
+          f"(gain {m['onestep_gain']:+.1%}); features C_low {s['c_low']} -> {s['out']}")
+    return 0
+
+
+__all__ = ["METRICS_FILE", "STAGE", "evaluate", "make_loss", "register", "run",
+           "train_pixel_wm"]
