@@ -68,6 +68,7 @@ rule rollout_policy:
         chains=f"{RESULTS}/eval/mowm_{{variant}}_{EVAL_SCENE}/results.jsonl",
     params:
         params=PARAMS,
+        scene=EVAL_SCENE,
         out=lambda wc: f"{RESULTS}/eval/mowm_{wc.variant}_{EVAL_SCENE}",
     log:
         f"logs/rollout_policy/{PROFILE}_{{variant}}.log",
@@ -77,5 +78,5 @@ rule rollout_policy:
         "../envs/mowm.yaml"
     threads: config["eval"]["workers"]
     shell:
-        "mowm eval --policy mowm_{wildcards.variant} --scene " + EVAL_SCENE +
+        "mowm eval --policy mowm_{wildcards.variant} --scene {params.scene}"
         " --no-progress --out {params.out} {params.params} > {log} 2>&1"
