@@ -369,17 +369,6 @@ class Params:
     pixel_wm: PixelWMConfig = field(default_factory=PixelWMConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
 
-    def __post_init__(self) -> None:
-        size = self.clips.image_size
-        if self.encoder.pretrained is None and size % self.encoder.patch_size:
-            raise ParamsError(f"encoder.patch_size: {self.encoder.patch_size} does not divide "
-                              f"clips.image_size {size}")
-        native = size // self.encoder.patch_size
-        if self.tokens.grid is not None and self.encoder.pretrained is None and (
-                self.tokens.grid > native or native % self.tokens.grid):
-            raise ParamsError(f"tokens.grid: {self.tokens.grid} must divide the encoder's patch "
-                              f"grid {native} (clips.image_size / encoder.patch_size)")
-
 
 def _merge(a: dict, b: dict) -> dict:
     out = dict(a)

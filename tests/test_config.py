@@ -43,7 +43,8 @@ def test_smoke_overlay_merges() -> None:
     # keys the overlay does not name keep params.yaml's values (a deep merge)
     assert p.data.workers == base.data.workers == 2
     assert p.data.train_scenes == base.data.train_scenes
-    assert p.eval.ep_len == base.eval.ep_len == 360 and p.sim == base.sim
+    assert p.eval.chain_length == base.eval.chain_length == 5 and p.sim == base.sim
+    assert (p.eval.ep_len, base.eval.ep_len) == (90, 360)  # the overlay's own value wins
     assert as_dict(p)["data"]["root"] == "data/calvin_sim_smoke"
 
 

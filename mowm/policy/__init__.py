@@ -25,13 +25,14 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors.torch import load_model, save_model
+from safetensors.torch import load_model
 from torch import nn
 
 from mowm.config import PolicyConfig
 from mowm.policy.fusion import FUSIONS, build_fusion
 from mowm.policy.head import DiffusionHead, HeadCondition
 from mowm.policy.normalize import Normalizer, snap_gripper
+from mowm.train.checkpoint import save_model_atomic, write_json_atomic
 
 FORMAT = "mowm-policy/1"
 CONFIG_FILE = "model_config.json"
@@ -116,22 +117,14 @@ class Policy(nn.Module):
         return {"format": FORMAT, **arch, **{k: getattr(self, k) for k in SHAPE_KEYS}}
 
 
-def _write_json_atomic(path: Path, data: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, path)
-
-
 def save_policy(model: Policy, out_dir: str | os.PathLike[str],
                 extra: dict[str, Any] | None = None) -> Path:
     """Weights (temp file, then rename) and config of ``model`` in ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / f".{MODEL_FILE}.tmp-{os.getpid()}"
-    save_model(model, str(tmp))
-    os.replace(tmp, out / MODEL_FILE)
-    _write_json_atomic(out / CONFIG_FILE, {**model.config_dict(),
-                                           "extra": {**model.extra, **(extra or {})}})
+    save_model_atomic(model, out / MODEL_FILE)
+    write_json_atomic(out / CONFIG_FILE, {**model.config_dict(),
+                                          "extra": {**model.extra, **(extra or {})}})
     return out
 
 

@@ -26,10 +26,11 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
-from safetensors.torch import load_model, save_model
+from safetensors.torch import load_model
 from torch import nn
 
 from mowm.config import LatentWMConfig
+from mowm.train.checkpoint import save_model_atomic, write_json_atomic
 
 FORMAT = "mowm-latent-wm/1"
 CONFIG_FILE = "model_config.json"
@@ -220,18 +221,12 @@ class LatentWorldModel(nn.Module):
         return torch.stack(out, dim=1)
 
 
-def _write_json_atomic(path: Path, data: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, path)
-
-
 def write_model_config(model: LatentWorldModel, out_dir: str | os.PathLike[str],
                        extra: dict[str, Any] | None = None) -> Path:
     """``<out_dir>/model_config.json``: :meth:`LatentWorldModel.config_dict` plus ``extra``."""
     path = Path(out_dir) / CONFIG_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
-    _write_json_atomic(path, {**model.config_dict(), "extra": dict(extra or {})})
+    write_json_atomic(path, {**model.config_dict(), "extra": dict(extra or {})})
     return path
 
 
@@ -240,9 +235,7 @@ def save_latent_wm(model: LatentWorldModel, out_dir: str | os.PathLike[str],
     """Weights (temp file, then rename) and config of ``model`` in ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / f".{MODEL_FILE}.tmp-{os.getpid()}"
-    save_model(model, str(tmp))
-    os.replace(tmp, out / MODEL_FILE)
+    save_model_atomic(model, out / MODEL_FILE)
     write_model_config(model, out, extra)
     return out
 
