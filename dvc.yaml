@@ -127,6 +127,8 @@ stages:
       - base.seed
       - base.profile
       - clips.root
+      - clips.T
+      - tokens.grid
       - pixel_wm
     outs:
       - ${pixel_wm.out}/${base.profile}

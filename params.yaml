@@ -148,8 +148,9 @@ pixel_wm:                  # `mowm train-pixel-wm`: G of eq. 1 (SVD UNet + text 
   pretrained: null         # local SVD img2vid dir (unet/, vae/; paper); null = small UNet below
   latent: s2d              # s2d (lossless 4x4 space-to-depth) | pixel (resized) | vae (pretrained)
   latent_factor: 4         # 64 px frames -> a 16x16x48 latent
-  scaling_factor: 3.4      # latents x this ~ unit std (frames in [-1, 1] have std 0.29)
   residual: true           # futures as latent(x_t) - latent(x_0): an untrained G copies x_0
+  scaling_factor: 6.0      # latents x this ~ unit std, as SVD's VAE latents (residuals x_t - x_0
+                           # in [-1, 1] have std 0.16; absolute frames 0.29: use 3.4 there)
   block_out_channels: [32, 64, 128]   # UNet levels at 16, 8, 4 (8.2M params)
   attention: [false, true, true]      # cross-attention only at the coarse levels
   num_attention_heads: [1, 2, 4]
@@ -161,7 +162,7 @@ pixel_wm:                  # `mowm train-pixel-wm`: G of eq. 1 (SVD UNet + text 
   noise_aug_strength: 0.02 # conditioning-frame noise at inference
   p_mean: 3.0              # training sigma ~ logN(p_mean, p_std^2); SVD fine-tuning: 0.7. Higher
                            # trains the high-noise single pass of features() (one-step gain, scene
-                           # D, 300 steps: 5% at 0.7, 11% at 2.0, 14% at 3.0)
+                           # D, 300 steps at scaling 3.4: 5% at 0.7, 11% at 2.0, 14% at 3.0)
   p_std: 1.6
   cond_aug_mean: -3.0      # training conditioning-frame noise ~ logN(mean, std^2)
   cond_aug_std: 0.5

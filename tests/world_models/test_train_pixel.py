@@ -3,6 +3,7 @@ clips of a moving square: 32 px, T=2)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -64,7 +65,11 @@ def test_train_then_visualize(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     again = train_pixel_wm(params, progress=False)
     assert (out / "model.safetensors").read_bytes() == before
     assert again["metrics"] == metrics and again["run_id"] == s["run_id"]
-    assert ckpt_dir(STAGE, params).is_dir()
+    assert (ckpt_dir(STAGE, params) / "model_spec.json").is_file()
+    other = dataclasses.replace(params, pixel_wm=dataclasses.replace(params.pixel_wm,
+                                                                     scaling_factor=2.0))
+    with pytest.raises(ValueError, match="another model .*scaling_factor"):
+        train_pixel_wm(other, progress=False)  # never resumes another model's checkpoints
 
     v = visualize_pixel_wm(params, progress=False)
     viz = Path(params.pixel_wm.viz_out) / params.base.profile
@@ -95,7 +100,7 @@ def test_cli_and_clear_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     assert "copy_mse" in capsys.readouterr().out
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({"pixel_wm": {"pretrained": str(tmp_path / "no_svd"),
-                                                "latent": "vae"}}))
+                                                "latent": "vae", "residual": False}}))
     assert main(["train-pixel-wm", *args, "--params", str(bad), "--no-progress"]) == 1
     assert "SVD img2vid" in capsys.readouterr().err
     out = tmp_path / "models" / "pixel_wm"
