@@ -92,16 +92,16 @@ latent_wm:                 # `mowm train-latent-wm`: F of eq. 2
   depth: 4
   heads: 4
   ffn_mult: 2.67
-  dropout: 0.0
-  steps: 600
+  dropout: 0.1             # with 0.0 (and decay 0.04, 600 steps) F lost to copy-last on D
+  steps: 300
   batch_size: 32
   lr: 0.0005
   final_lr: 0.00001
   warmup: 50
-  weight_decay: 0.04       # paper 4.1: 0.04, annealed to 0.04
-  final_weight_decay: 0.04
-  checkpoint_every: 200
-  eval_every: 200
+  weight_decay: 0.1        # paper 4.1: 0.04 (ViT-g scale); 0.1 regularises the small F here
+  final_weight_decay: 0.1
+  checkpoint_every: 100
+  eval_every: 100
   eval_clips: 256
 
 latent_decoder:            # `mowm train-latent-decoder`: tokens -> frame (paper 4.3), PNG strip
