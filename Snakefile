@@ -51,11 +51,13 @@ wildcard_constraints:
     scene="[ABCD]",
 
 
+include: "workflow/rules/common.smk"
 include: "workflow/rules/data.smk"
 include: "workflow/rules/encoders.smk"
 include: "workflow/rules/world_models.smk"
 include: "workflow/rules/eval.smk"
 include: "workflow/rules/policy.smk"
+include: "workflow/rules/report.smk"
 
 
 rule all:
@@ -65,5 +67,7 @@ rule all:
         f"{RESULTS}/eval/expert_{config['eval']['scene']}/results.json",
         LATENT_DECODER,
         PIXEL_VIZ,
-        expand(f"{RESULTS}/eval/mowm_{{variant}}_{EVAL_SCENE}/results.json", variant=VARIANTS),
+        expand(f"{RESULTS}/eval/mowm_{{variant}}_{EVAL_SCENE}", variant=VARIANTS),
+        rules.render_report.output.table1,
+        rules.render_report.output.table2,
     default_target: True

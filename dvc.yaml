@@ -173,7 +173,13 @@ stages:
       deps:
         - ${features.root}/${base.profile}
         - ${text.root}/${base.profile}/text_embeddings.npz
-        - mowm/policy
+        - mowm/policy/__init__.py
+        - mowm/policy/data.py
+        - mowm/policy/features.py
+        - mowm/policy/head.py
+        - mowm/policy/normalize.py
+        - mowm/policy/train.py
+        - mowm/policy/fusion
       params:
         - base.seed
         - base.profile
@@ -185,7 +191,7 @@ stages:
   rollout_policy:
     foreach: ${policy.variants}
     do:
-      cmd: mowm eval --policy mowm_${item} --scene ${eval.scene} --no-progress --out results/eval/mowm_${item}_${eval.scene} --params params.yaml
+      cmd: mowm rollout-policy --variant ${item} --no-progress --out results/eval/mowm_${item}_${eval.scene} --params params.yaml
       deps:
         - ${policy.out}/${base.profile}/${item}
         - mowm/eval
@@ -194,12 +200,14 @@ stages:
       params:
         - base.seed
         - sim
-        - eval
+        - eval.scene
+        - eval.chain_length
+        - eval.workers
+        - eval.video_size
+        - rollout
         - policy.execute_steps
       outs:
-        - results/eval/mowm_${item}_${eval.scene}/results.jsonl
-      metrics:
-        - results/eval/mowm_${item}_${eval.scene}/results.json:
+        - results/eval/mowm_${item}_${eval.scene}:
             cache: false
 
   eval_expert:
@@ -237,6 +245,48 @@ stages:
       - results/sim_report.md
       - results/sim_report.json
 
+  render_report:  # deps list every variant of policy.variants (DVC has no foreach inside deps)
+    cmd: mowm render-report --params params.yaml
+    deps:
+      - results/eval/mowm_concat_${eval.scene}
+      - results/eval/mowm_cross_attn_${eval.scene}
+      - results/eval/mowm_pixel_only_${eval.scene}
+      - results/eval/mowm_latent_only_${eval.scene}
+      - results/eval/mowm_none_${eval.scene}
+      - results/eval/mowm_adaptive_${eval.scene}
+      - ${policy.out}/${base.profile}/concat
+      - ${policy.out}/${base.profile}/cross_attn
+      - ${policy.out}/${base.profile}/pixel_only
+      - ${policy.out}/${base.profile}/latent_only
+      - ${policy.out}/${base.profile}/none
+      - ${policy.out}/${base.profile}/adaptive
+      - ${pixel_wm.viz_out}/${base.profile}
+      - ${latent_decoder.out}/${base.profile}
+      - mowm/report
+      - mowm/eval/results.py
+      - mowm/tracking.py
+    params:
+      - base.profile
+      - data.root
+      - data.train_scenes
+      - eval.scene
+      - eval.chain_length
+      - rollout
+      - tracking
+      - policy.out
+      - policy.variants
+      - pixel_wm.viz_out
+      - latent_decoder.out
+    outs:
+      - reports/table1.md:
+          cache: false
+      - reports/table2.md:
+          cache: false
+      - reports/index.md:
+          cache: false
+      - reports/figures:
+          cache: false
+
 # Metrics files inside the stages' directory outputs (DVC does not allow an output inside
 # another): listed here so `dvc metrics show` reads them.
 metrics:
@@ -250,3 +300,9 @@ metrics:
   - ${policy.out}/${base.profile}/latent_only/metrics.json
   - ${policy.out}/${base.profile}/none/metrics.json
   - ${policy.out}/${base.profile}/adaptive/metrics.json
+  - results/eval/mowm_concat_${eval.scene}/results.json
+  - results/eval/mowm_cross_attn_${eval.scene}/results.json
+  - results/eval/mowm_pixel_only_${eval.scene}/results.json
+  - results/eval/mowm_latent_only_${eval.scene}/results.json
+  - results/eval/mowm_none_${eval.scene}/results.json
+  - results/eval/mowm_adaptive_${eval.scene}/results.json

@@ -30,6 +30,12 @@ eval:                      # CALVIN-protocol evaluation (`mowm eval`)
   video_size: 128
   sequences_seed: 0
 
+rollout:                   # `mowm rollout-policy`: each policy variant's CALVIN rollouts on eval.scene
+  seeds: [0, 1, 2]         # per seed its own chains (same for every variant) and sampler noise
+  num_sequences: 16        # chains per seed
+  ep_len: 270              # max steps per subtask; 99 % of the expert's successes take <= 263
+  videos: 2                # mp4s of the first chains of the first seed
+
 sim_report:                # `mowm sim report`: expert success per task and scene
   starts: 20
   scenes: [A, B, C, D]

@@ -26,7 +26,10 @@ COMMAND_MODULES = (
     "mowm.world_models.visualize_pixel",
     "mowm.sim.report",
     "mowm.eval.rollout",
+    "mowm.eval.seeded",
+    "mowm.report.render",
     "mowm.bench",
+    "mowm.ui",
 )
 
 

@@ -73,6 +73,25 @@ class EvalConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class RolloutConfig:
+    """``rollout-policy``: a trained policy's CALVIN-protocol rollouts on ``eval.scene``.
+
+    Per seed, ``num_sequences`` chains drawn with that seed (the sequences seed, so every
+    variant meets the same chains) and the planner's sampler noise seeded by it; the other
+    settings are ``eval``'s. The summary pools every chain and gives the spread over seeds.
+    """
+
+    seeds: tuple[int, ...] = (0, 1, 2)
+    num_sequences: int = 16  # chains per seed
+    ep_len: int = 270  # max steps per subtask (CALVIN's 360 is ``eval.ep_len``)
+    videos: int = 2  # mp4s of the first chains of the first seed
+
+    def __post_init__(self) -> None:
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise ParamsError("rollout.seeds: must be a non-empty list of distinct seeds")
+
+
+@dataclass(frozen=True, kw_only=True)
 class SimReportConfig:
     """``mowm sim report``: expert success per task and scene."""
 
@@ -357,6 +376,7 @@ class Params:
     data: DataConfig = field(default_factory=DataConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     sim_report: SimReportConfig = field(default_factory=SimReportConfig)
+    rollout: RolloutConfig = field(default_factory=RolloutConfig)
     clips: ClipsConfig = field(default_factory=ClipsConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     text: TextConfig = field(default_factory=TextConfig)

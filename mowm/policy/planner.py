@@ -5,8 +5,9 @@ does) and the instruction go once through the frozen world models a variant need
 (:class:`~mowm.policy.features.WorldModels`: the same single-pass, fixed-noise features as the
 cache the policy trained on), the policy samples an action chunk (DDIM), and the first
 ``policy.execute_steps`` actions are executed, the gripper snapped to CALVIN's exact +-1.
-The sampler's noise is seeded from ``base.seed`` and the robot state, so a chain's outcome does
-not depend on which worker runs it.
+The sampler's noise is seeded from ``base.seed``, the evaluation's sequences seed (a rollout
+seed, :mod:`mowm.eval.seeded`) and the robot state, so a chain's outcome does not depend on
+which worker runs it.
 
 Registered in :data:`mowm.eval.policy.POLICIES` as ``mowm_<variant>`` for every fusion variant;
 the model is ``<policy.out>/<profile>/<variant>/``.
@@ -62,7 +63,8 @@ class MoWMPlanner:
 
     def _generator(self, robot_obs: np.ndarray) -> torch.Generator:
         key = zlib.crc32(np.round(robot_obs, 5).astype(np.float32).tobytes())
-        return torch.Generator().manual_seed(self.params.base.seed * 1_000_003 + key)
+        seed = (self.params.base.seed * 1_000_003 + self.params.eval.sequences_seed) * 7_919
+        return torch.Generator().manual_seed(seed + key)
 
     def plan(self, obs: dict, instruction: str) -> np.ndarray:
         """A fresh action chunk [chunk, 7] for ``obs`` under ``instruction``."""

@@ -179,3 +179,4 @@ def test_dvc_metrics_list_every_variant() -> None:
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     for v in params["policy"]["variants"]:
         assert f"${{policy.out}}/${{base.profile}}/{v}/metrics.json" in dvc["metrics"], v
+        assert f"results/eval/mowm_{v}_${{eval.scene}}/results.json" in dvc["metrics"], v

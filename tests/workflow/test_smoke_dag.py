@@ -3,30 +3,24 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from pathlib import Path
 
 import yaml
-from workflow_helpers import ROOT, run_snakemake
+from workflow_helpers import ROOT, SMOKE, SmokeRun, run_snakemake
 
 from mowm.data.calvin import is_complete
-
-SMOKE = "workflow/params/smoke.yaml"
-TIMEOUT_S = 900  # a few minutes on 2 cores; a hang fails instead of blocking CI
 
 
 def _tail(path: Path, n: int = 40) -> str:
     return "\n".join(path.read_text().splitlines()[-n:]) if path.is_file() else f"({path}: none)"
 
 
-def test_smoke_dag(workflow_copy: Callable[[], Path]) -> None:
-    wf = workflow_copy()
+def test_smoke_dag(smoke_run: SmokeRun) -> None:
+    wf, proc = smoke_run.wf, smoke_run.proc
     smoke = yaml.safe_load((ROOT / SMOKE).read_text())
     profile = smoke["base"]["profile"]
     root = wf / smoke["data"]["root"]
 
-    proc = run_snakemake(["--cores", "2", "all", "--configfile", SMOKE], cwd=wf,
-                         timeout=TIMEOUT_S)
     logs = "\n".join(f"--- {p.relative_to(wf)}\n{_tail(p)}" for p in sorted(wf.glob("logs/*/*")))
     assert proc.returncode == 0, f"{proc.stdout[-6000:]}\n{logs}"
 
@@ -67,7 +61,9 @@ def test_smoke_dag(workflow_copy: Callable[[], Path]) -> None:
         assert (wf / "models" / "policy" / profile / v / "model.safetensors").is_file(), v
         r = json.loads((wf / "results" / profile / "eval" / f"mowm_{v}_{scene}" /
                         "results.json").read_text())
-        assert r["num_sequences"] == smoke["eval"]["num_sequences"], v
+        seeds = smoke["rollout"]["seeds"]
+        assert [row["seed"] for row in r["seeds"]] == seeds, v
+        assert r["num_sequences"] == smoke["rollout"]["num_sequences"] * len(seeds), v
 
     # every rule that ran left its log, and the heavy ones a benchmark
     for rule, stem in (("generate_sim_data", profile), ("eval_expert", f"{profile}_{scene}"),

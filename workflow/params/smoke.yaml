@@ -10,6 +10,11 @@ eval:
   num_sequences: 4
   ep_len: 90               # short subtasks: the untrained smoke policies fail them all
   videos: 1
+rollout:
+  seeds: [0, 1]
+  num_sequences: 2
+  ep_len: 60               # short subtasks: the untrained smoke policies fail them all
+  videos: 1
 sim_report:
   starts: 2
 clips:

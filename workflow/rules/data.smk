@@ -9,11 +9,11 @@ if PROFILE != "paper":
         input:
             code=sorted(glob("mowm/sim/*.py") + glob("mowm/data/*.py"))
             + ["mowm/encoders/text.py"],
-            params=PARAMS_FILES,
         output:
             directory(config["data"]["root"]),
         params:
             params=PARAMS,
+            values=param_values("generate_sim_data"),
         log:
             f"logs/generate_sim_data/{PROFILE}.log",
         benchmark:
@@ -35,11 +35,11 @@ rule preprocess_clips:
             "mowm/data/calvin.py",
             "mowm/data/safe_npy.py",
         ],
-        params=PARAMS_FILES,
     output:
         directory(f"{config['clips']['root']}/{PROFILE}"),
     params:
         params=PARAMS,
+        values=param_values("preprocess_clips"),
     log:
         f"logs/preprocess_clips/{PROFILE}.log",
     benchmark:

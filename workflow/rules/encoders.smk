@@ -14,11 +14,11 @@ rule embed_text:
     input:
         clips=CLIPS,
         code=["mowm/encoders/text.py", "mowm/encoders/embed.py"],
-        params=PARAMS_FILES,
     output:
         TEXT,
     params:
         params=PARAMS,
+        values=param_values("embed_text"),
     log:
         f"logs/embed_text/{PROFILE}.log",
     conda:
@@ -38,11 +38,11 @@ if not config["encoder"]["pretrained"]:
                 "mowm/encoders/probe.py",
                 "mowm/encoders/pretrain.py",
             ],
-            params=PARAMS_FILES,
         output:
             directory(ENCODER_MODEL),
         params:
             params=PARAMS,
+            values=param_values("pretrain_encoder"),
         log:
             f"logs/pretrain_encoder/{PROFILE}.log",
         benchmark:
@@ -59,11 +59,11 @@ rule cache_tokens:
         clips=CLIPS,
         encoder=ENCODER_MODEL if not config["encoder"]["pretrained"] else ENCODER,
         code=["mowm/encoders/vjepa.py", "mowm/encoders/cache.py"],
-        params=PARAMS_FILES,
     output:
         directory(TOKENS),
     params:
         params=PARAMS,
+        values=param_values("cache_tokens"),
     log:
         f"logs/cache_tokens/{PROFILE}.log",
     benchmark:

@@ -7,12 +7,12 @@ EVAL_CODE = sorted(glob("mowm/eval/*.py") + glob("mowm/sim/*.py"))
 rule eval_expert:
     input:
         code=EVAL_CODE,
-        params=PARAMS_FILES,
     output:
         summary=f"{RESULTS}/eval/expert_{{scene}}/results.json",
         chains=f"{RESULTS}/eval/expert_{{scene}}/results.jsonl",
     params:
         params=PARAMS,
+        values=param_values("eval_expert"),
         out=lambda wc: f"{RESULTS}/eval/expert_{wc.scene}",
     log:
         f"logs/eval_expert/{PROFILE}_{{scene}}.log",
@@ -29,12 +29,12 @@ rule eval_expert:
 rule sim_report:
     input:
         code=EVAL_CODE,
-        params=PARAMS_FILES,
     output:
         table=f"{RESULTS}/sim_report.md",
         rows=f"{RESULTS}/sim_report.json",
     params:
         params=PARAMS,
+        values=param_values("sim_report"),
     log:
         f"logs/sim_report/{PROFILE}.log",
     benchmark:

@@ -5,6 +5,8 @@ FEATURES = f"{config['features']['root']}/{PROFILE}"
 POLICY = f"{config['policy']['out']}/{PROFILE}"
 VARIANTS = config["policy"]["variants"]
 POLICY_CODE = sorted(glob("mowm/policy/*.py") + glob("mowm/policy/fusion/*.py"))
+# what training runs: the planner is rollout-time code (a change to it reruns only rollouts)
+TRAIN_POLICY_CODE = [f for f in POLICY_CODE if f != "mowm/policy/planner.py"]
 EVAL_SCENE = config["eval"]["scene"]
 
 
@@ -20,11 +22,11 @@ rule cache_features:
         latent_wm=LATENT_WM,
         pixel_wm=PIXEL_WM,
         code=["mowm/policy/features.py"],
-        params=PARAMS_FILES,
     output:
         directory(FEATURES),
     params:
         params=PARAMS,
+        values=param_values("cache_features"),
     log:
         f"logs/cache_features/{PROFILE}.log",
     benchmark:
@@ -40,12 +42,12 @@ rule train_policy:
     input:
         features=FEATURES,
         text=TEXT,
-        code=POLICY_CODE,
-        params=PARAMS_FILES,
+        code=TRAIN_POLICY_CODE,
     output:
         directory(f"{POLICY}/{{variant}}"),
     params:
         params=PARAMS,
+        values=param_values("train_policy"),
     log:
         f"logs/train_policy/{PROFILE}_{{variant}}.log",
     benchmark:
@@ -62,14 +64,11 @@ rule rollout_policy:
     input:
         policy=f"{POLICY}/{{variant}}",
         code=EVAL_CODE + POLICY_CODE,
-        params=PARAMS_FILES,
     output:
-        summary=f"{RESULTS}/eval/mowm_{{variant}}_{EVAL_SCENE}/results.json",
-        chains=f"{RESULTS}/eval/mowm_{{variant}}_{EVAL_SCENE}/results.jsonl",
+        directory(f"{RESULTS}/eval/mowm_{{variant}}_{EVAL_SCENE}"),
     params:
         params=PARAMS,
-        scene=EVAL_SCENE,
-        out=lambda wc: f"{RESULTS}/eval/mowm_{wc.variant}_{EVAL_SCENE}",
+        values=param_values("rollout_policy"),
     log:
         f"logs/rollout_policy/{PROFILE}_{{variant}}.log",
     benchmark:
@@ -78,5 +77,5 @@ rule rollout_policy:
         "../envs/mowm.yaml"
     threads: config["eval"]["workers"]
     shell:
-        "mowm eval --policy mowm_{wildcards.variant} --scene {params.scene}"
-        " --no-progress --out {params.out} {params.params} > {log} 2>&1"
+        "mowm rollout-policy --variant {wildcards.variant} --no-progress --out {output}"
+        " {params.params} > {log} 2>&1"

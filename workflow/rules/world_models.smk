@@ -14,11 +14,11 @@ rule train_latent_wm:
             "mowm/world_models/latent_data.py",
             "mowm/world_models/train_latent.py",
         ],
-        params=PARAMS_FILES,
     output:
         directory(LATENT_WM),
     params:
         params=PARAMS,
+        values=param_values("train_latent_wm"),
     log:
         f"logs/train_latent_wm/{PROFILE}.log",
     benchmark:
@@ -39,11 +39,11 @@ rule train_latent_decoder:
             "mowm/world_models/latent_decoder.py",
             "mowm/world_models/train_decoder.py",
         ],
-        params=PARAMS_FILES,
     output:
         directory(LATENT_DECODER),
     params:
         params=PARAMS,
+        values=param_values("train_latent_decoder"),
     log:
         f"logs/train_latent_decoder/{PROFILE}.log",
     benchmark:
@@ -66,11 +66,11 @@ rule train_pixel_wm:
         clips=CLIPS,
         text=TEXT,
         code=PIXEL_CODE + ["mowm/world_models/train_pixel.py"],
-        params=PARAMS_FILES,
     output:
         directory(PIXEL_WM),
     params:
         params=PARAMS,
+        values=param_values("train_pixel_wm"),
     log:
         f"logs/train_pixel_wm/{PROFILE}.log",
     benchmark:
@@ -88,11 +88,11 @@ rule visualize_pixel_wm:
         text=TEXT,
         pixel_wm=PIXEL_WM,
         code=PIXEL_CODE + ["mowm/world_models/visualize_pixel.py"],
-        params=PARAMS_FILES,
     output:
         directory(PIXEL_VIZ),
     params:
         params=PARAMS,
+        values=param_values("visualize_pixel_wm"),
     log:
         f"logs/visualize_pixel_wm/{PROFILE}.log",
     benchmark:

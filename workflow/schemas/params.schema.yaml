@@ -41,6 +41,14 @@ properties:
       videos: {type: integer, minimum: 0}
       video_size: {type: integer, minimum: 16, maximum: 512}
       sequences_seed: {type: integer, minimum: 0}
+  rollout:
+    type: object
+    additionalProperties: false
+    properties:
+      seeds: {type: array, items: {type: integer, minimum: 0}, minItems: 1}
+      num_sequences: {type: integer, minimum: 1}
+      ep_len: {type: integer, minimum: 1}
+      videos: {type: integer, minimum: 0}
   sim_report:
     type: object
     additionalProperties: false

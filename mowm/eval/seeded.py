@@ -1,0 +1,126 @@
+"""``mowm rollout-policy``: a trained policy's CALVIN-protocol rollouts over several seeds.
+
+For every seed of ``rollout.seeds`` the evaluator (:func:`mowm.eval.rollout.evaluate`) runs
+``rollout.num_sequences`` chains drawn with that seed as the sequences seed (so every variant
+meets the same chains) and with the planner's sampler noise seeded by it, up to
+``rollout.ep_len`` steps per subtask, into ``<out>/seed_<s>/`` (its own resumable
+``results.jsonl``). ``<out>/results.json`` then pools all chains into CALVIN's metrics
+(sr1..sr5, avg len, per task) and adds the per-seed rows and their spread::
+
+    "seeds": [{"seed": 0, "num_sequences": 16, "sr1": ..., "avg_len": ...}, ...],
+    "avg_len_seed_std": 0.12,   # std over the seeds' avg len (ddof 1)
+    "avg_len_sem": 0.09,        # standard error of the pooled avg len over chains
+
+Videos are recorded for the first ``rollout.videos`` chains of the first seed only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from mowm.config import Params
+from mowm.eval.chains import SEQUENCES_DIR
+from mowm.eval.results import atomic_write_json, read_jsonl, summarize, summary_lines
+
+
+def seed_params(params: Params, seed: int, first: bool) -> Params:
+    """``params`` with ``eval`` set up for one rollout seed (chains, ep_len, videos)."""
+    ro = params.rollout
+    ev = dataclasses.replace(params.eval, sequences_seed=seed, num_sequences=ro.num_sequences,
+                             ep_len=ro.ep_len, videos=ro.videos if first else 0)
+    return dataclasses.replace(params, eval=ev)
+
+
+def seed_dir(out: str | Path, seed: int) -> Path:
+    """``<out>/seed_<seed>``."""
+    return Path(out) / f"seed_{seed}"
+
+
+def _chains(path: Path) -> list[dict]:
+    records, _ = read_jsonl(path)
+    return [r for r in records if r.get("kind") == "chain"]
+
+
+def pool(params: Params, per_seed: dict[int, dict[str, Any]], out: Path) -> dict[str, Any]:
+    """The pooled summary of the seeds' ``results.jsonl`` files, with per-seed rows and spread."""
+    ev, ro = params.eval, params.rollout
+    records = [r for s in per_seed for r in _chains(seed_dir(out, s) / "results.jsonl")]
+    summary = summarize(records, ev.chain_length)
+    done = [r["completed"] for r in records]
+    keys = ["num_sequences", *(f"sr{i}" for i in range(1, ev.chain_length + 1)), "avg_len"]
+    rows = [{"seed": s, **{k: per_seed[s][k] for k in keys}} for s in per_seed]
+    lens = [row["avg_len"] for row in rows]
+    first = next(iter(per_seed.values()))
+    summary.update(
+        policy=first["policy"], scene=first["scene"], ep_len=ro.ep_len,
+        chain_length=ev.chain_length, seeds=rows,
+        avg_len_seed_std=round(statistics.stdev(lens), 4) if len(lens) > 1 else 0.0,
+        avg_len_sem=(round(statistics.stdev(done) / math.sqrt(len(done)), 4)
+                     if len(done) > 1 else 0.0),
+        elapsed_s=round(sum(p["elapsed_s"] for p in per_seed.values()), 2),
+        chain_seconds=round(sum(p["chain_seconds"] for p in per_seed.values()), 2))
+    return summary
+
+
+def evaluate_seeds(params: Params, policy: str, out: str | Path, *,
+                   sequences_dir: str | Path = SEQUENCES_DIR,
+                   progress: bool = True) -> dict[str, Any]:
+    """Evaluate ``policy`` once per seed of ``rollout.seeds``, then write the pooled summary to
+    ``<out>/results.json`` and return it. Seeds already finished are resumed, not rerun."""
+    from mowm.eval.rollout import evaluate
+
+    out = Path(out)
+    t0 = time.perf_counter()
+    per_seed: dict[int, dict[str, Any]] = {}
+    for i, seed in enumerate(params.rollout.seeds):
+        per_seed[seed] = evaluate(seed_params(params, seed, i == 0), policy,
+                                  out=seed_dir(out, seed), sequences_dir=sequences_dir,
+                                  progress=progress)
+    summary = pool(params, per_seed, out)
+    summary["wall_s"] = round(time.perf_counter() - t0, 2)
+    atomic_write_json(out / "results.json", summary)
+    return summary
+
+
+def run(args: argparse.Namespace, params: Params) -> int:
+    """Entry point of ``mowm rollout-policy``."""
+    from mowm.eval.rollout import default_out
+    from mowm.policy.planner import PREFIX
+
+    variants = params.policy.variants
+    if args.variant not in variants:
+        print(f"mowm: error: --variant {args.variant!r} is not in policy.variants {variants}",
+              file=sys.stderr)
+        return 2
+    policy = f"{PREFIX}{args.variant}"
+    out = Path(args.out) if args.out else default_out(policy, params.eval.scene)
+    summary = evaluate_seeds(params, policy, out, progress=not args.no_progress)
+    for row in summary["seeds"]:
+        print(f"seed {row['seed']}: {row['num_sequences']} chains, avg_len {row['avg_len']:.2f}")
+    print(f"{summary['num_sequences']} chains of {policy} on scene {summary['scene']} "
+          f"({len(summary['seeds'])} seeds) in {summary['wall_s']:.1f}s -> "
+          f"{out / 'results.json'}; avg_len spread over seeds (std) "
+          f"{summary['avg_len_seed_std']:.2f}, standard error {summary['avg_len_sem']:.2f}")
+    print("\n".join(summary_lines(summary, summary["chain_length"])))
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``mowm rollout-policy``."""
+    from mowm.cli import add_params_arg
+
+    p = subparsers.add_parser("rollout-policy", help="a policy variant's rollouts over seeds",
+                              description=__doc__.splitlines()[0])
+    add_params_arg(p)
+    p.add_argument("--variant", required=True, help="a fusion variant of policy.variants")
+    p.add_argument("--out", default=None,
+                   help="output folder (default: results/eval/mowm_<variant>_<eval.scene>)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)

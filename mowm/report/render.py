@@ -1,0 +1,151 @@
+"""``mowm render-report``: ``reports/<profile>/`` from our results and the paper's rows.
+
+Writes ``table1.md`` (all variants, then the paper's Table 1), ``table2.md`` (the ablation:
+concat, cross_attn, pixel_only, ours beside the paper's), ``index.md`` and ``figures/``; the
+default profile writes to ``reports/`` itself. Every input is read and every file rendered into
+a temporary folder first; only then are the files renamed into place, so a missing results file
+(one error naming it, exit 1) leaves no partial report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from mowm.config import Params
+
+REPORTS = Path("reports")
+TEMPLATES = Path(__file__).resolve().parent / "templates"
+PAGES = ("table1.md", "table2.md", "index.md")
+FIGURES = "figures"
+FILE_MODE = 0o644
+
+
+def report_dir(params: Params) -> Path:
+    """``reports`` for the default profile, ``reports/<profile>`` otherwise."""
+    profile = params.base.profile
+    return REPORTS if profile == "default" else REPORTS / profile
+
+
+def fmt_stat(stat: Any, digits: int = 3) -> str:
+    """``0.940 ± 0.012`` (or ``0.940`` without a spread)."""
+    text = f"{stat.mean:.{digits}f}"
+    return text if stat.spread is None else f"{text} ± {stat.spread:.{digits}f}"
+
+
+def environment() -> Any:
+    """The Jinja2 environment of ``templates/`` (undefined names are errors)."""
+    import jinja2
+
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES),
+                             undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
+                             trim_blocks=True, lstrip_blocks=True, autoescape=False)
+    env.filters["stat"] = fmt_stat
+    env.filters["f3"] = lambda x: f"{x:.3f}"
+    env.filters["f2"] = lambda x: f"{x:.2f}"
+    return env
+
+
+def build_context(params: Params, *, tracking: bool = True) -> dict[str, Any]:
+    """Everything the templates show (reads every results file; raises on a missing one)."""
+    from mowm.report.collect import collect_rows, git_commit
+    from mowm.report.paper import load_paper_results
+    from mowm.report.runs import open_client, run_ref
+    from mowm.tracking import tracking_uri
+
+    rows = collect_rows(params)
+    paper = load_paper_results()
+    uri = tracking_uri(params.tracking.uri)
+    client = open_client(uri) if tracking else None
+    runs = {r.variant: run_ref(client, uri, r.run_id) for r in rows if r.run_id}
+    by_variant = {r.variant: r for r in rows}
+    ablation = [(p, by_variant.get(p.variant)) for p in paper.table2]
+    seeds = sorted({len(r.seeds) or 1 for r in rows})
+    return {"params": params, "rows": rows, "paper": paper, "ablation": ablation,
+            "runs": runs, "tracking_uri": uri, "client": client, "commit": git_commit(),
+            "chains": sorted({r.num_sequences for r in rows}), "seeds": seeds,
+            "reference": next((p for p in paper.table1 if p.method == "MoWM"), None)}
+
+
+def make_figures(ctx: Mapping[str, Any], dest: Path) -> list[Any]:
+    """Write the figures into ``dest``; the :class:`~mowm.report.figures.Figure` list."""
+    from mowm.report.figures import (
+        LOSS_FIGURE,
+        SUCCESS_FIGURE,
+        copy_strips,
+        plot_losses,
+        plot_success,
+    )
+    from mowm.report.runs import loss_history
+
+    dest.mkdir(parents=True, exist_ok=True)
+    figs = [plot_success(ctx["rows"], dest / SUCCESS_FIGURE, ctx["reference"])]
+    histories = {v: loss_history(ctx["client"], ref.run_id) for v, ref in ctx["runs"].items()}
+    loss = plot_losses(histories, dest / LOSS_FIGURE)
+    if loss is not None:
+        figs.append(loss)
+    return figs + copy_strips(ctx["params"], dest)
+
+
+def _swap_in(staged: Path, out: Path) -> None:
+    """Move the staged figures folder and pages into ``out`` (each by one rename)."""
+    out.mkdir(parents=True, exist_ok=True)
+    old = out / FIGURES
+    trash = None
+    if old.exists():
+        trash = Path(tempfile.mkdtemp(prefix=".figures-old.", dir=out))
+        os.replace(old, trash / FIGURES)
+    os.replace(staged / FIGURES, old)
+    if trash is not None:
+        shutil.rmtree(trash, ignore_errors=True)
+    for page in PAGES:  # index last: it links the rest
+        os.replace(staged / page, out / page)
+
+
+def render_report(params: Params, out: Path | None = None, *,
+                  tracking: bool = True) -> dict[str, Any]:
+    """Render the report into ``out`` (default :func:`report_dir`); returns a summary."""
+    out = out if out is not None else report_dir(params)
+    ctx = build_context(params, tracking=tracking)
+    env = environment()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staged = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        figures = make_figures(ctx, staged / FIGURES)
+        page_ctx = {**ctx, "figures": figures, "figures_dir": FIGURES}
+        for page in PAGES:
+            text = env.get_template(f"{page}.j2").render(**page_ctx)
+            (staged / page).write_text(text, encoding="utf-8")
+            os.chmod(staged / page, FILE_MODE)
+        _swap_in(staged, out)
+    finally:
+        shutil.rmtree(staged, ignore_errors=True)
+    return {"out": out, "rows": ctx["rows"], "figures": figures}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``render-report`` subcommand."""
+    from mowm.cli import add_params_arg
+
+    p = subparsers.add_parser("render-report", help="reports/: Table 1, Table 2, figures")
+    add_params_arg(p)
+    p.add_argument("--no-tracking", action="store_true",
+                   help="do not read MLflow (links without experiment, no loss curves)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace, params: Params) -> int:
+    """CLI entry; 0 on success."""
+    s = render_report(params, tracking=not args.no_tracking)
+    print(f"render-report: {len(s['rows'])} variants, {len(s['figures'])} figures -> "
+          f"{s['out']}/" + ", ".join(PAGES))
+    return 0
+
+
+__all__ = ["FIGURES", "PAGES", "REPORTS", "build_context", "environment", "fmt_stat",
+           "make_figures", "register", "render_report", "report_dir", "run"]

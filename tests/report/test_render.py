@@ -1,0 +1,77 @@
+"""``mowm render-report``: pages, atomic output, the error on a missing results file."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mowm.cli import main
+from mowm.config import Params
+from mowm.report.collect import Stat
+from mowm.report.render import fmt_stat, render_report, report_dir
+
+
+def test_fmt_stat() -> None:
+    assert fmt_stat(Stat(0.5)) == "0.500"
+    assert fmt_stat(Stat(4.1, 0.051), 2) == "4.10 ± 0.05"
+
+
+def test_report_dir(params: Params) -> None:
+    import dataclasses
+
+    assert report_dir(params) == Path("reports")
+    smoke = dataclasses.replace(params, base=dataclasses.replace(params.base, profile="smoke"))
+    assert report_dir(smoke) == Path("reports/smoke")
+
+
+def test_render(project, params: Params) -> None:  # noqa: ANN001
+    root = project()
+    state = root / "models" / "policy" / "default" / "concat" / "trainer_state.json"
+    state.parent.mkdir(parents=True)
+    state.write_text(json.dumps({"run_id": "0123456789abcdef"}))
+    strip = root / "models" / "latent_decoder" / "default" / "strip.png"
+    strip.parent.mkdir(parents=True)
+    strip.write_bytes(b"\x89PNG fake")
+    render_report(params, tracking=False)
+    out = root / "reports"
+    t1 = (out / "table1.md").read_text()
+    lines = [ln for ln in t1.splitlines() if ln.startswith("| `")]
+    assert [ln.split("|")[1].strip() for ln in lines] == [
+        "`none`", "`pixel_only`", "`latent_only`", "`cross_attn`", "`concat`", "`adaptive`"]
+    # concat is the 1st variant of policy.variants: chains completed [0, 5, 2, 0]
+    concat = next(ln for ln in lines if ln.startswith("| `concat`"))
+    assert "| 0.500 | 0.500 | 0.250 | 0.250 | 0.250 | 1.75 ± 1.18 |" in concat
+    assert "[`01234567`](http://127.0.0.1:5000/#/runs/0123456789abcdef)" in concat
+    assert "Reported in the paper, not measured here" in t1
+    assert "| World model-based | MoWM | 0.943 | 0.873 | 0.812 | 0.750 | 0.675 | 4.10 |" in t1
+    assert ("| Imitation learning-based | RT-1 | 0.533 | 0.222 | 0.094 | 0.038 | 0.013 | 0.90 |"
+            in t1)
+    assert "`data/calvin_sim`" in t1 and "| profile | `default` |" in t1
+    t2 = (out / "table2.md").read_text()
+    assert ("| MoWM (only pixel feature) | `pixel_only` | reported in the paper, not measured "
+            "here | 0.927 | 0.831 | 0.741 | 0.652 | 0.560 | 3.70 |") in t2
+    assert t2.count("| measured here |") == 3
+    index = (out / "index.md").read_text()
+    assert "(figures/success_by_position.png)" in index
+    assert "(figures/latent_decoder_strip.png)" in index
+    assert (out / "figures" / "success_by_position.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "figures" / "latent_decoder_strip.png").read_bytes() == b"\x89PNG fake"
+    assert not list(root.glob(".reports.*"))
+
+
+def test_missing_results_cli(project, capsys: pytest.CaptureFixture[str]) -> None:  # noqa: ANN001
+    from report_helpers import ROOT
+
+    root = project(["concat", "none"])
+    (root / "reports").mkdir()
+    (root / "reports" / "table1.md").write_text("old")
+    rc = main(["render-report", "--no-tracking", "--params", str(ROOT / "params.yaml")])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "results/eval/mowm_pixel_only_D/results.json: missing results file" in err
+    assert err.count("\n") == 1
+    assert sorted(p.name for p in (root / "reports").iterdir()) == ["table1.md"]
+    assert (root / "reports" / "table1.md").read_text() == "old"
+    assert not list(root.glob(".reports.*"))
