@@ -5,6 +5,8 @@ The store is the one the training stages log to (:func:`mowm.tracking.tracking_u
 The command replaces itself (exec) with ``python -m mlflow server`` of this interpreter, so the
 UI runs until it is interrupted and the process id is the server's. A sqlite store whose
 database file does not exist is an error: MLflow would silently create an empty one.
+MLflow's job runner (GenAI scorer jobs: seven ``huey`` worker processes) is off unless
+``MLFLOW_SERVER_ENABLE_JOB_EXECUTION`` is set; the stages' runs need none of it.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from mowm.config import Params
 HOST = "127.0.0.1"
 DEFAULT_PORT = 5000
 SQLITE_PREFIX = "sqlite:///"
+JOB_EXECUTION_ENV = "MLFLOW_SERVER_ENABLE_JOB_EXECUTION"
 
 
 def sqlite_file(uri: str) -> Path | None:
@@ -49,6 +52,7 @@ def run(args: argparse.Namespace, params: Params) -> int:
     print(f"mowm ui: {uri} at http://{HOST}:{args.port}/ (Ctrl-C stops it)", file=sys.stderr,
           flush=True)
     sys.stdout.flush()
+    os.environ.setdefault(JOB_EXECUTION_ENV, "false")
     os.execv(cmd[0], cmd)
     return 0  # not reached: execv replaces the process
 

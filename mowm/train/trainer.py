@@ -189,6 +189,9 @@ class Trainer:
                 seed_everything(cfg.seed + info.rank + 7919 * ckpt.step)  # other world size
             step, run_id = ckpt.step, ckpt.state.get("run_id")
             loss = float(ckpt.state.get("loss", math.nan))
+            if info.rank == 0:
+                print(f"resuming from {ckpt.path} (step {step} of {cfg.steps})",
+                      file=sys.stderr, flush=True)
         wrapped: nn.Module = model
         if info.world_size > 1:
             ids = [info.local_rank] if info.device.type == "cuda" else None

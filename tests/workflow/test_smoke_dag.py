@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import yaml
@@ -80,3 +81,37 @@ def test_smoke_dag(smoke_run: SmokeRun) -> None:
     again = run_snakemake(["-n", "--cores", "2", "all", "--configfile", SMOKE], cwd=wf)
     assert again.returncode == 0, again.stdout
     assert "Nothing to be done" in again.stdout, again.stdout[-3000:]
+
+
+def _jobs(dry_run: str) -> dict[str, int]:
+    """The ``Job stats`` table of a dry run: {rule: count}."""
+    jobs, table = {}, False
+    for line in dry_run.splitlines():
+        if line.startswith("job "):
+            table = True
+        elif table and (m := re.fullmatch(r"(\w+)\s+(\d+)", line.strip())):
+            if m.group(1) != "total":
+                jobs[m.group(1)] = int(m.group(2))
+        elif table and not line.strip():
+            break
+    return jobs
+
+
+def test_a_params_change_reruns_exactly_its_readers(smoke_run: SmokeRun) -> None:
+    """Editing one key of one section (here policy.lr, in the overlay) reruns the stages that
+    list it and what depends on them, nothing else; the dry run leaves the DAG untouched."""
+    wf = smoke_run.wf
+    assert smoke_run.proc.returncode == 0, smoke_run.proc.stdout[-4000:]
+    overlay = wf / SMOKE
+    original = overlay.read_text()
+    smoke = yaml.safe_load(original)
+    changed = {**smoke, "policy": {**smoke["policy"], "lr": smoke["policy"].get("lr", 1e-4) * 2}}
+    try:
+        overlay.write_text(yaml.safe_dump(changed, sort_keys=False))
+        proc = run_snakemake(["-n", "--cores", "2", "all", "--configfile", SMOKE], cwd=wf)
+    finally:
+        overlay.write_text(original)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    n = len(yaml.safe_load((ROOT / "params.yaml").read_text())["policy"]["variants"])
+    assert _jobs(proc.stdout) == {"train_policy": n, "rollout_policy": n, "render_report": 1,
+                                  "all": 1}, proc.stdout[-3000:]

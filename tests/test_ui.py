@@ -1,0 +1,49 @@
+"""``mowm ui``: the store it serves, the server command line, the missing-store error."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+from mowm import ui
+from mowm.cli import main
+from mowm.config import ROOT
+
+PARAMS = str(ROOT / "params.yaml")
+
+
+def test_sqlite_file() -> None:
+    assert ui.sqlite_file("sqlite:////tmp/x/mlflow.db") == Path("/tmp/x/mlflow.db")
+    assert ui.sqlite_file("sqlite:///mlflow.db") == Path("mlflow.db")
+    assert ui.sqlite_file("http://127.0.0.1:5000") is None
+
+
+def test_a_missing_sqlite_store_is_one_error_naming_the_file(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    db = tmp_path / "absent.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{db}")
+    monkeypatch.setattr(os, "execv", lambda *a: pytest.fail(f"exec despite no store: {a}"))
+    assert main(["ui", "--params", PARAMS]) == 1
+    err = capsys.readouterr().err
+    assert str(db) in err and err.count("error") == 1, err
+    assert not db.exists()
+
+
+def test_it_execs_mlflow_server_on_the_tracking_store(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    db = tmp_path / "mlflow.db"
+    db.touch()
+    uri = f"sqlite:///{db}"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    monkeypatch.setenv(ui.JOB_EXECUTION_ENV, "")  # so that teardown restores its absence
+    monkeypatch.delenv(ui.JOB_EXECUTION_ENV)
+    calls: list[list[str]] = []
+    monkeypatch.setattr(os, "execv", lambda exe, argv: calls.append(argv))
+    assert main(["ui", "--params", PARAMS, "--port", "5123"]) == 0
+    assert calls == [[sys.executable, "-m", "mlflow", "server", "--backend-store-uri", uri,
+                      "--host", "127.0.0.1", "--port", "5123", "--workers", "1"]]
+    assert os.environ[ui.JOB_EXECUTION_ENV] == "false"
