@@ -1,7 +1,9 @@
 # The same stages and commands as the Snakefile (tests/workflow/test_dag_parity.py keeps them
 # equal), for `dvc repro`. DVC runs params.yaml as it is (the default profile); overlays such as
 # the smoke profile run through Snakemake. A stage reruns when its code or a key it lists under
-# `params:` changes.
+# `params:` changes. A training stage's resumable checkpoints (checkpoints/<stage>/<profile>, see
+# mowm/paths.py) are a second, persistent output: DVC does not delete them before a rerun (the
+# trainer resumes from them) and `dvc push` / `dvc pull` carry them with the models.
 stages:
   generate_sim_data:
     cmd: mowm generate-sim-data --params params.yaml
@@ -67,6 +69,8 @@ stages:
       - pretrain_encoder
     outs:
       - ${pretrain_encoder.out}/${base.profile}
+      - checkpoints/pretrain_encoder/${base.profile}:
+          persist: true
 
   cache_tokens:
     cmd: mowm cache-tokens --no-progress --params params.yaml
@@ -98,6 +102,8 @@ stages:
       - latent_wm
     outs:
       - ${latent_wm.out}/${base.profile}
+      - checkpoints/train_latent_wm/${base.profile}:
+          persist: true
 
   train_latent_decoder:
     cmd: mowm train-latent-decoder --no-progress --params params.yaml
@@ -114,6 +120,8 @@ stages:
       - latent_decoder
     outs:
       - ${latent_decoder.out}/${base.profile}
+      - checkpoints/train_latent_decoder/${base.profile}:
+          persist: true
 
   train_pixel_wm:
     cmd: mowm train-pixel-wm --no-progress --params params.yaml
@@ -132,6 +140,8 @@ stages:
       - pixel_wm
     outs:
       - ${pixel_wm.out}/${base.profile}
+      - checkpoints/train_pixel_wm/${base.profile}:
+          persist: true
 
   visualize_pixel_wm:
     cmd: mowm visualize-pixel-wm --no-progress --params params.yaml
@@ -187,6 +197,8 @@ stages:
         - policy
       outs:
         - ${policy.out}/${base.profile}/${item}
+        - checkpoints/train_policy/${base.profile}/${item}:
+            persist: true
 
   rollout_policy:
     foreach: ${policy.variants}

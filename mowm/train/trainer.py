@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import json
 import math
 import sys
@@ -36,6 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
@@ -104,15 +106,58 @@ def _jsonable(cfg: TrainConfig) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
-def check_resumable(ckpt: Checkpoint, cfg: TrainConfig) -> None:
-    """Refuse a checkpoint written with other optimisation settings (it would not continue
-    the same run)."""
-    old, new = ckpt.state.get("config", {}), _jsonable(cfg)
-    diff = [k for k in new if k not in TrainConfig.RESUME_FREE and old.get(k) != new[k]]
-    if diff:
-        k = diff[0]
-        raise ValueError(f"{ckpt.path}: checkpoint was written with {k}={old.get(k)!r}, the "
-                         f"config now says {new[k]!r}; remove {ckpt.path.parent} to start over")
+def _digest(obj: Any, h: Any) -> None:
+    """Feed ``obj`` (tensors, arrays, mappings, sequences, scalars) into the hash ``h``."""
+    if torch.is_tensor(obj):
+        obj = obj.detach().cpu().contiguous().numpy()
+    if isinstance(obj, np.ndarray):
+        h.update(f"{obj.dtype}{obj.shape}".encode())
+        h.update(np.ascontiguousarray(obj).tobytes())
+    elif isinstance(obj, Mapping):
+        for k in sorted(obj, key=str):
+            h.update(str(k).encode())
+            _digest(obj[k], h)
+    elif isinstance(obj, (list, tuple)):
+        for v in obj:
+            _digest(v, h)
+    else:
+        h.update(repr(obj).encode())
+
+
+def _strip_free(obj: Any) -> Any:
+    """``obj`` without the :data:`TrainConfig.RESUME_FREE` keys of its mappings."""
+    if isinstance(obj, Mapping):
+        return {k: _strip_free(v) for k, v in obj.items() if k not in TrainConfig.RESUME_FREE}
+    return obj
+
+
+def run_fingerprint(cfg: TrainConfig, params: Mapping[str, Any], model: nn.Module,
+                    dataset: Dataset) -> str:
+    """What makes a run the same run, hashed: the optimisation settings and the stage's
+    identity (its logged params unless it names one; both without the resume-free keys), the
+    model's parameter names and shapes, and the data (its length and three samples: first,
+    middle, last). A checkpoint resumes only a run with its fingerprint."""
+    h = hashlib.sha256()
+    doc = {"train": _strip_free(_jsonable(cfg)), "params": _strip_free(params),
+           "shapes": {k: list(v.shape) for k, v in model.state_dict().items()}}
+    h.update(json.dumps(doc, sort_keys=True, default=str).encode())
+    n = len(dataset)  # type: ignore[arg-type]
+    h.update(str(n).encode())
+    for i in sorted({0, n // 2, n - 1} if n else set()):
+        _digest(dataset[i], h)
+    return h.hexdigest()[:16]
+
+
+def supersede(ckpt: Checkpoint, fingerprint: str) -> Path:
+    """Move the checkpoints of another run aside (never deleted: renamed to
+    ``<dir>.superseded-<time>``) so this run starts fresh; returns where they went."""
+    src = ckpt.path.parent
+    dst = src.with_name(f"{src.name}.superseded-{time.strftime('%Y%m%dT%H%M%S')}")
+    src.rename(dst)
+    print(f"{src}: checkpoints of another run (fingerprint {ckpt.state.get('fingerprint')}, "
+          f"this run {fingerprint}: other settings, model or data) moved to {dst}; starting "
+          "fresh", file=sys.stderr, flush=True)
+    return dst
 
 
 class Trainer:
@@ -128,7 +173,8 @@ class Trainer:
                  out_dir: str | Path, *, stage: str, ckpt_dir: str | Path | None = None,
                  collate_fn: Callable[[list[Any]], Any] | None = None,
                  eval_fn: EvalFn | None = None, eval_every: int = 0,
-                 params: Mapping[str, Any] | None = None, tracking_uri: str | None = None,
+                 params: Mapping[str, Any] | None = None,
+                 identity: Mapping[str, Any] | None = None, tracking_uri: str | None = None,
                  experiment: str = DEFAULT_EXPERIMENT, track: bool = True,
                  progress: bool = True) -> None:
         self.model, self.dataset, self.loss_fn, self.config = model, dataset, loss_fn, config
@@ -137,9 +183,12 @@ class Trainer:
         self.stage, self.collate_fn = stage, collate_fn
         self.eval_fn, self.eval_every = eval_fn, eval_every
         self.params = dict(params or {})
+        # what a resumed run must share besides the optimisation settings (default: params)
+        self.identity = dict(identity) if identity is not None else self.params
         self.tracking_uri, self.experiment, self.track = tracking_uri, experiment, track
         self.progress = progress
         self._run_id: str | None = None
+        self._fingerprint = ""
         self._start_step = 0
 
     # ------------------------------------------------------------------------ data
@@ -181,10 +230,16 @@ class Trainer:
         seed_everything(cfg.seed + info.rank)
         model = self.model.to(info.device)
         optimizer = build_optimizer(model, cfg)
+        self._fingerprint = run_fingerprint(cfg, self.identity, model, self.dataset)
+        seed_everything(cfg.seed + info.rank)  # as if no sample had been read
         ckpt = latest_checkpoint(self.ckpt_dir)
+        if ckpt is not None and ckpt.state.get("fingerprint") != self._fingerprint:
+            if info.is_main:
+                supersede(ckpt, self._fingerprint)
+            barrier(info)
+            ckpt = None
         step, run_id, loss = 0, None, math.nan
         if ckpt is not None:
-            check_resumable(ckpt, cfg)
             if not load_checkpoint(ckpt, model, optimizer, info.rank, info.world_size):
                 seed_everything(cfg.seed + info.rank + 7919 * ckpt.step)  # other world size
             step, run_id = ckpt.step, ckpt.state.get("run_id")
@@ -302,7 +357,7 @@ class Trainer:
         if info.is_main:
             state = {"config": _jsonable(self.config), "stage": self.stage, "loss": loss,
                      "epoch": step // spe, "world_size": info.world_size,
-                     "run_id": self._run_id}
+                     "run_id": self._run_id, "fingerprint": self._fingerprint}
             path = save_checkpoint(self.ckpt_dir, step, model, optimizer, states, state,
                                    keep=self.config.keep_checkpoints)
             if tracker is not None:
@@ -332,4 +387,4 @@ class Trainer:
 
 
 __all__ = ["EvalFn", "LossFn", "TrainConfig", "TrainResult", "Trainer", "autocast",
-           "check_resumable", "to_device"]
+           "run_fingerprint", "supersede", "to_device"]

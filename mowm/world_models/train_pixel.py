@@ -14,8 +14,8 @@ clips spread over the validation split (the unseen scene D) give
 ``<pixel_wm.out>/<profile>/`` gets ``model.safetensors``, ``model_config.json``,
 ``trainer_state.json`` and ``metrics.json`` (the final validation metrics, a DVC metrics file);
 it is built in a temp sibling directory and renamed, so it is complete or absent. Checkpoints
-(and resume) live in ``checkpoints/train_pixel_wm/<profile>`` with ``model_spec.json``: a run
-refuses the checkpoints of another model config (:func:`check_checkpoints`).
+(and resume) live in ``checkpoints/train_pixel_wm/<profile>``; they resume only a run of the same
+:func:`model_spec` (the trainer's fingerprint), others are moved aside.
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ import dataclasses
 import json
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -36,7 +35,6 @@ STAGE = "train_pixel_wm"
 METRICS_FILE = "metrics.json"
 EVAL_BATCH = 32
 EVAL_SEED = 1234
-SPEC_FILE = "model_spec.json"
 #: pixel_wm keys that may change between a killed run and its resume (the trainer's own
 #: optimisation keys are checked by the trainer)
 RESUME_FREE = ("out", "eval_every", "eval_clips", "strip_clips", "sample_clips", "viz_out",
@@ -74,27 +72,6 @@ def evaluate(model: Any, batch: dict[str, torch.Tensor], batch_size: int = EVAL_
            "onestep_gain": 1.0 - one / copy if copy > 0 else 0.0}
     out.update({f"onestep_mse_t{t + 1}": float(v) for t, v in enumerate(per_t)})
     return out
-
-
-def check_checkpoints(ckpt: Path, spec: dict[str, Any]) -> None:
-    """Refuse checkpoints of another model: ``<ckpt>/model_spec.json`` records the model's
-    config (everything but :data:`RESUME_FREE` keys) of the run that wrote them; the shared
-    trainer only compares optimisation settings, and a resumed run must be the same model."""
-    from mowm.train.checkpoint import write_json_atomic
-
-    f = ckpt / SPEC_FILE
-    spec = json.loads(json.dumps(spec, default=str))
-    if f.is_file():
-        old = json.loads(f.read_text())
-        diff = sorted(k for k in set(old) | set(spec) if old.get(k) != spec.get(k))
-        if diff:
-            raise ValueError(f"{ckpt}: checkpoints were written for another model ({diff[0]}: "
-                             f"{old.get(diff[0])!r}, now {spec.get(diff[0])!r}); remove {ckpt} "
-                             "to start over")
-    elif any(ckpt.glob("step_*")):
-        raise ValueError(f"{ckpt}: checkpoints without {SPEC_FILE}; remove {ckpt} to start over")
-    ckpt.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(f, spec)
 
 
 def model_spec(model: Any) -> dict[str, Any]:
@@ -159,11 +136,10 @@ def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
               "model": {"parameters": n_params, "c_low": model.c_low, "grid": grid,
                         "latent": model.codec.kind, "train_clips": len(train),
                         "val_clips": len(val)}}
-    check_checkpoints(ckpt_dir(STAGE, params), model_spec(model))
     with atomic_dir(final, overwrite=True) as tmp:
         result = Trainer(model, train, make_loss(), train_cfg, tmp, stage=STAGE,
                          ckpt_dir=ckpt_dir(STAGE, params), eval_fn=eval_fn,
-                         eval_every=cfg.eval_every, params=logged,
+                         eval_every=cfg.eval_every, params=logged, identity=model_spec(model),
                          tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
                          track=track, progress=progress).fit()
         if last.get("step") != result.step:  # resumed past the end: no final eval ran
@@ -206,5 +182,5 @@ def run(args: argparse.Namespace, params: Params) -> int:
     return 0
 
 
-__all__ = ["METRICS_FILE", "RESUME_FREE", "SPEC_FILE", "STAGE", "check_checkpoints", "evaluate",
+__all__ = ["METRICS_FILE", "RESUME_FREE", "STAGE", "evaluate",
            "make_loss", "model_spec", "register", "run", "train_pixel_wm"]

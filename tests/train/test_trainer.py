@@ -110,11 +110,17 @@ def test_fit_writes_model_and_prunes_checkpoints(tmp_path: Path) -> None:
     assert torch.equal(weights["0.weight"], model[0].weight.detach())
     summary = json.loads((tmp_path / TRAINER_FILE).read_text())
     assert summary["step"] == 8 and math.isfinite(summary["loss"])
-    # a finished run is not trained again; changed settings are refused, free ones are not
+    # a finished run is not trained again, and resume-free settings keep it so
     assert trainer.fit().step == 8
-    with pytest.raises(ValueError, match="lr=0.01"):
-        fit(tmp_path, cfg=TrainConfig(steps=8, batch_size=8, lr=1e-3))
     fit(tmp_path, steps=8, ckpt_every=4)
+    assert not list(tmp_path.glob("checkpoints.superseded-*"))
+    # other settings (or model, or data) start over; the old checkpoints are kept aside
+    fit(tmp_path, cfg=TrainConfig(steps=8, batch_size=8, lr=1e-3))
+    moved = list(tmp_path.glob("checkpoints.superseded-*"))
+    assert len(moved) == 1 and [p.name for p in list_checkpoints(moved[0])] == [
+        "step_00000006", "step_00000008"]
+    assert [p.name for p in list_checkpoints(tmp_path / "checkpoints")] == [
+        "step_00000008"]  # the new run's own (its checkpoint_every is the default)
 
 
 def test_eval_does_not_change_training(tmp_path: Path) -> None:

@@ -95,7 +95,13 @@ def dvc_steps() -> tuple[dict[str, Step], dict[str, list[str]]]:
     with Repo(str(ROOT)) as repo:
         for st in repo.index.stages:
             argv, params = split_command(st.cmd)
-            step = Step(st.name, argv, params, {str(o.def_path) for o in st.outs})
+            # A persist out is a training stage's checkpoints folder: DVC tracks it (kept
+            # across reruns, pushed and pulled), Snakemake does not declare it (its rules
+            # never delete it), so it is no part of the outputs compared here.
+            persist = {str(o.def_path) for o in st.outs if o.persist}
+            assert all(p.startswith("checkpoints/") for p in persist), (st.name, persist)
+            step = Step(st.name, argv, params,
+                        {str(o.def_path) for o in st.outs if not o.persist})
             keys[st.name] = []
             step.deps = [d for d in st.deps if not hasattr(d, "params")]
             for dep in st.deps:

@@ -65,11 +65,14 @@ def test_train_then_visualize(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     again = train_pixel_wm(params, progress=False)
     assert (out / "model.safetensors").read_bytes() == before
     assert again["metrics"] == metrics and again["run_id"] == s["run_id"]
-    assert (ckpt_dir(STAGE, params) / "model_spec.json").is_file()
     other = dataclasses.replace(params, pixel_wm=dataclasses.replace(params.pixel_wm,
                                                                      scaling_factor=2.0))
-    with pytest.raises(ValueError, match="another model .*scaling_factor"):
-        train_pixel_wm(other, progress=False)  # never resumes another model's checkpoints
+    ckpts = ckpt_dir(STAGE, params)
+    fresh = train_pixel_wm(other, progress=False)  # never resumes another model's checkpoints
+    assert fresh["run_id"] != s["run_id"]
+    moved = list(ckpts.parent.glob(f"{ckpts.name}.superseded-*"))
+    assert len(moved) == 1 and list(moved[0].glob("step_*")), moved  # kept, not deleted
+    train_pixel_wm(params, progress=False)  # and back: the first model's settings start over
 
     v = visualize_pixel_wm(params, progress=False)
     viz = Path(params.pixel_wm.viz_out) / params.base.profile
