@@ -2,7 +2,8 @@
 
 ``load_params(*paths)`` deep-merges the YAML files left to right, validates the result against
 ``workflow/schemas/params.schema.yaml`` (unknown keys are errors) and builds the dataclasses
-below, so no raw dict travels past this module. It is the only YAML reader of the project.
+of :mod:`mowm.config_sections` (re-exported here), so no raw dict travels past this module.
+It is the only YAML reader of the project.
 """
 
 from __future__ import annotations
@@ -16,357 +17,30 @@ from typing import Any
 
 import yaml
 
+from mowm.config_sections import (  # noqa: F401 (re-exported)
+    BaseConfig,
+    ClipsConfig,
+    DataConfig,
+    EncoderConfig,
+    EvalConfig,
+    FeaturesConfig,
+    LatentDecoderConfig,
+    LatentWMConfig,
+    ParamsError,
+    PixelWMConfig,
+    PolicyConfig,
+    PretrainEncoderConfig,
+    RolloutConfig,
+    SimConfig,
+    SimReportConfig,
+    TextConfig,
+    TokensConfig,
+    TrackingConfig,
+    TrainSection,
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 SCHEMA = ROOT / "workflow" / "schemas" / "params.schema.yaml"
-
-
-class ParamsError(ValueError):
-    """A params file is missing, unreadable, or has an unknown or mistyped key."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class BaseConfig:
-    seed: int = 0
-    profile: str = "default"
-
-
-@dataclass(frozen=True, kw_only=True)
-class SimConfig:
-    """The play table's rendering and robot options."""
-
-    image_size: int = 64
-    gripper_camera: bool = False
-    gripper_image_size: int = 64
-    robot_visual: str = "collision"
-
-    def __post_init__(self) -> None:
-        if self.robot_visual not in ("mesh", "collision", "box"):
-            raise ParamsError(f"sim.robot_visual: {self.robot_visual!r} is not mesh|collision|box")
-
-
-@dataclass(frozen=True, kw_only=True)
-class DataConfig:
-    """Play data generation in CALVIN's format."""
-
-    root: str = "data/calvin_sim"
-    train_scenes: tuple[str, ...] = ("A", "B", "C")
-    val_scenes: tuple[str, ...] = ("D",)
-    episodes_per_scene: int = 4
-    tasks_per_episode: int = 16
-    val_episodes_per_scene: int = 2
-    workers: int = 2
-    ann_window: int = 64
-
-
-@dataclass(frozen=True, kw_only=True)
-class EvalConfig:
-    """CALVIN-protocol evaluation."""
-
-    ep_len: int = 360
-    chain_length: int = 5
-    num_sequences: int = 100
-    scene: str = "D"
-    workers: int = 2
-    videos: int = 2
-    video_size: int = 128
-    sequences_seed: int = 0
-
-
-@dataclass(frozen=True, kw_only=True)
-class RolloutConfig:
-    """``rollout-policy``: a trained policy's CALVIN-protocol rollouts on ``eval.scene``.
-
-    Per seed, ``num_sequences`` chains drawn with that seed (the sequences seed, so every
-    variant meets the same chains) and the planner's sampler noise seeded by it; the other
-    settings are ``eval``'s. The summary pools every chain and gives the spread over seeds.
-    """
-
-    seeds: tuple[int, ...] = (0, 1, 2)
-    num_sequences: int = 16  # chains per seed
-    ep_len: int = 270  # max steps per subtask (CALVIN's 360 is ``eval.ep_len``)
-    videos: int = 2  # mp4s of the first chains of the first seed
-
-    def __post_init__(self) -> None:
-        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
-            raise ParamsError("rollout.seeds: must be a non-empty list of distinct seeds")
-
-
-@dataclass(frozen=True, kw_only=True)
-class SimReportConfig:
-    """``mowm sim report``: expert success per task and scene."""
-
-    starts: int = 20
-    scenes: tuple[str, ...] = ("A", "B", "C", "D")
-
-
-@dataclass(frozen=True, kw_only=True)
-class ClipsConfig:
-    """``mowm preprocess``: clips with aligned temporal sampling (paper section 3.1).
-
-    A clip is a current frame ``k``, ``T`` future frames ``k + i * interval`` (i = 1..T) and the
-    action chunk of the same physical time at the control rate: ``rel_actions`` of frames
-    ``k .. k + chunk - 1`` with ``chunk`` <= ``T * interval`` (default: equal).
-    """
-
-    root: str = "data/clips"
-    T: int = 4
-    interval: int = 4
-    stride: int = 8
-    image_size: int = 64
-    chunk: int | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("T", "interval", "stride", "image_size"):
-            if getattr(self, name) < 1:
-                raise ParamsError(f"clips.{name}: must be >= 1, got {getattr(self, name)}")
-        if self.chunk is not None and not 1 <= self.chunk <= self.T * self.interval:
-            raise ParamsError(f"clips.chunk: {self.chunk} must be in 1..T*interval = "
-                              f"{self.T * self.interval}")
-
-    @property
-    def span(self) -> int:
-        """Frames from the current frame to the last future frame (``T * interval``)."""
-        return self.T * self.interval
-
-    @property
-    def chunk_len(self) -> int:
-        """Length of the action chunk (``chunk``, or ``T * interval`` when unset)."""
-        return self.span if self.chunk is None else self.chunk
-
-
-@dataclass(frozen=True, kw_only=True)
-class TrackingConfig:
-    """MLflow: ``uri`` null means ``MLFLOW_TRACKING_URI``, else ``sqlite:///<project>/mlflow.db``."""
-
-    uri: str | None = None
-    experiment: str = "mowm"
-
-
-@dataclass(frozen=True, kw_only=True)
-class TrainSection:
-    """Optimisation keys every training stage shares (see :class:`mowm.train.TrainConfig`)."""
-
-    steps: int = 100
-    batch_size: int = 16
-    lr: float = 1e-4
-    final_lr: float = 0.0
-    warmup: int = 0
-    weight_decay: float = 0.05
-    final_weight_decay: float | None = None
-    grad_clip: float = 1.0
-    checkpoint_every: int = 100
-    log_every: int = 10
-    num_workers: int = 0
-    out: str = "models"  # the stage's model goes to <out>/<base.profile>/
-
-    def __post_init__(self) -> None:
-        if self.steps < 1 or self.batch_size < 1:
-            raise ParamsError(f"{type(self).__name__}: steps and batch_size must be >= 1")
-        if not 0 <= self.warmup <= self.steps:
-            raise ParamsError(f"{type(self).__name__}: warmup {self.warmup} must be in "
-                              f"0..steps ({self.steps})")
-
-
-@dataclass(frozen=True, kw_only=True)
-class TextConfig:
-    """Instruction encoder: per-token features [N_c, D_text] and a pooled embedding."""
-
-    encoder: str = "minilm"  # minilm (bundled, offline) | clip (local dir in ``path``)
-    path: str | None = None
-    max_tokens: int = 16  # N_c: token features are padded / truncated to this length
-    root: str = "data/text"  # <root>/<base.profile>/text_embeddings.npz
-
-    def __post_init__(self) -> None:
-        if self.encoder not in ("minilm", "clip"):
-            raise ParamsError(f"text.encoder: {self.encoder!r} is not minilm|clip")
-        if self.encoder == "clip" and not self.path:
-            raise ParamsError("text.path: the clip encoder needs a local model directory")
-
-
-@dataclass(frozen=True, kw_only=True)
-class EncoderConfig:
-    """V-JEPA 2 (transformers ``VJEPA2Model``): a local pretrained dir, or a small config that
-    ``pretrain_encoder`` trains with the JEPA objective (crop size = ``clips.image_size``)."""
-
-    pretrained: str | None = None
-    patch_size: int = 8
-    tubelet_size: int = 2
-    hidden_size: int = 192
-    num_hidden_layers: int = 6
-    num_attention_heads: int = 4
-    mlp_ratio: float = 4.0
-    pred_hidden_size: int = 96
-    pred_num_hidden_layers: int = 3
-    pred_num_attention_heads: int = 4
-
-
-@dataclass(frozen=True, kw_only=True)
-class PretrainEncoderConfig(TrainSection):
-    """JEPA pre-training of the small encoder: a context encoder on the visible tokens, an EMA
-    target encoder on all of them, the predictor regressing masked targets with L1."""
-
-    out: str = "models/pretrain_encoder"
-    mask_ratio: float = 0.6  # fraction of tokens the context encoder does not see
-    mask_blocks: int = 2  # masked regions are the union of this many random rectangles
-    ema_start: float = 0.996
-    ema_end: float = 1.0
-    probe_frames: int = 2000  # frames of the linear probe (split 80/20 train/held-out)
-    probe_ridge: float = 1.0
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if not 0.0 < self.mask_ratio < 1.0:
-            raise ParamsError(f"pretrain_encoder.mask_ratio: {self.mask_ratio} not in (0, 1)")
-        if not 0.0 <= self.ema_start <= self.ema_end <= 1.0:
-            raise ParamsError("pretrain_encoder.ema_start/ema_end: need 0 <= start <= end <= 1")
-
-
-@dataclass(frozen=True, kw_only=True)
-class TokensConfig:
-    """``cache_tokens``: frozen-encoder tokens of every clip frame, fp16, memory-mapped.
-
-    ``grid`` is the token grid (h = w) of the latent world model, the fusion and the pixel
-    features; the encoder's patch grid is average-pooled to it (null: keep the patch grid).
-    """
-
-    root: str = "data/tokens"  # <root>/<base.profile>/<split>/
-    grid: int | None = 4
-    batch_size: int = 64
-
-
-@dataclass(frozen=True, kw_only=True)
-class LatentWMConfig(TrainSection):
-    """The latent world model F (eq. 2): attention + SwiGLU blocks, block-causal over frames."""
-
-    out: str = "models/latent_wm"
-    width: int = 192
-    depth: int = 4
-    heads: int = 4
-    ffn_mult: float = 2.67  # SwiGLU hidden = ffn_mult * width
-    dropout: float = 0.0
-    eval_every: int = 100
-    eval_clips: int = 256  # validation clips of the val / rollout metrics
-
-
-@dataclass(frozen=True, kw_only=True)
-class LatentDecoderConfig(TrainSection):
-    """Visualisation decoder (section 4.3): upsampling modules of transposed conv + BN + ReLU
-    and an output conv, trained with MSE from frozen tokens to the frame."""
-
-    out: str = "models/latent_decoder"
-    channels: tuple[int, ...] = (128, 64, 32, 16)  # one upsampling module (x2) per entry
-    strip_clips: int = 4  # clips of scene D in the PNG strip
-
-
-
-@dataclass(frozen=True, kw_only=True)
-class PolicyConfig(TrainSection):
-    """Stage 2 (paper section 3.2, 4.1): a fusion variant (eq. 4-6, :mod:`mowm.policy.fusion`)
-    and a diffusion-policy action head (eq. 7, :mod:`mowm.policy.head`), one model per entry
-    of ``variants``, trained on frozen world-model features."""
-
-    out: str = "models/policy"  # <out>/<base.profile>/<variant>/
-    lr: float = 1e-4  # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05
-    weight_decay: float = 0.05
-    variants: tuple[str, ...] = ("concat", "cross_attn", "pixel_only", "latent_only", "none",
-                                 "adaptive")
-    dim: int = 128  # D: the shared embedding width of eq. 4
-    fusion_heads: int = 4  # cross_attn
-    frame_channels: tuple[int, ...] = (32, 64)  # `none`: the current-frame CNN (stride 2 each)
-    head_width: int = 128  # the denoiser transformer
-    head_depth: int = 3
-    head_heads: int = 4
-    ffn_mult: float = 4.0
-    dropout: float = 0.0
-    diffusion_steps_train: int = 100  # DDPMScheduler (training, eq. 7)
-    diffusion_steps_sample: int = 10  # inference steps of the sampler
-    sampler: str = "ddim"  # ddim | ddpm (both diffusers schedulers)
-    beta_schedule: str = "squaredcos_cap_v2"
-    execute_steps: int = 8  # actions of each sampled chunk executed at rollout
-    eval_every: int = 200  # validation action error every this many steps (0: at the end only)
-    eval_clips: int = 64  # validation clips (scene D) of that error
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if not self.variants or len(set(self.variants)) != len(self.variants):
-            raise ParamsError(f"policy.variants: need distinct names, got {self.variants}")
-        if self.dim % self.fusion_heads or self.head_width % self.head_heads:
-            raise ParamsError("policy: dim must be divisible by fusion_heads and head_width by "
-                              "head_heads")
-        if not 1 <= self.diffusion_steps_sample <= self.diffusion_steps_train:
-            raise ParamsError(f"policy.diffusion_steps_sample: {self.diffusion_steps_sample} "
-                              f"must be in 1..diffusion_steps_train "
-                              f"({self.diffusion_steps_train})")
-        if self.sampler not in ("ddim", "ddpm"):
-            raise ParamsError(f"policy.sampler: {self.sampler!r} is not ddim|ddpm")
-        if self.execute_steps < 1:
-            raise ParamsError("policy.execute_steps: must be >= 1")
-
-
-@dataclass(frozen=True, kw_only=True)
-class PixelWMConfig(TrainSection):
-    """The pixel world model G (eq. 1; SVD's UNet, text by cross-attention) and its single-pass
-    features (eq. 3). ``pretrained`` null: a small UNet in the latent space ``latent`` (``s2d``:
-    lossless space-to-depth of ``latent_factor``^2 patches; ``pixel``: frames resized by
-    1/``latent_factor``); else a local SVD img2vid dir (UNet + ``vae``), the UNet fine-tuned."""
-
-    out: str = "models/pixel_wm"
-    pretrained: str | None = None
-    latent: str = "s2d"  # s2d | pixel | vae (vae = SVD's autoencoder, needs pretrained)
-    latent_factor: int = 4
-    scaling_factor: float = 3.4  # s2d / pixel latents times this: about unit std (SVD's VAE has
-    # its own, 0.18215); the default's frames in [-1, 1] have std 0.29
-    residual: bool = False  # futures as latent(x_t) - latent(x_0): the zero latent copies x_0
-    block_out_channels: tuple[int, ...] = (32, 64, 128)
-    attention: tuple[bool, ...] = (False, True, True)  # cross-attention at this UNet level
-    num_attention_heads: tuple[int, ...] = (1, 2, 4)
-    layers_per_block: int = 1
-    cross_attention_dim: int = 128  # text tokens are projected to this width
-    addition_time_embed_dim: int = 32
-    fps: int = 7  # added_time_ids = (fps - 1, motion_bucket_id, noise_aug_strength), as SVD
-    motion_bucket_id: int = 127
-    noise_aug_strength: float = 0.02  # conditioning-frame noise at inference (SVD default)
-    p_mean: float = 0.7  # training sigma ~ logN(p_mean, p_std^2)
-    p_std: float = 1.6
-    cond_aug_mean: float = -3.0  # training conditioning noise ~ logN(mean, std^2)
-    cond_aug_std: float = 0.5
-    sigma_min: float = 0.002  # the sampler's Karras sigmas
-    sigma_max: float = 700.0
-    sample_steps: int = 25
-    feature_sigma: float = 700.0  # noise level of the single features() pass (VPP: highest)
-    feature_blocks: tuple[int, ...] = (0, 1, 2)  # up-blocks hooked for Phi_pixel
-    eval_every: int = 100
-    eval_clips: int = 64  # validation clips of the one-step metrics
-    strip_clips: int = 4  # validation clips in the PNG strips (visualize-pixel-wm)
-    sample_clips: int = 16  # validation clips of the multi-step sampled metrics
-    viz_out: str = "results/visualize_pixel_wm"  # visualize-pixel-wm writes <viz_out>/<profile>/
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        n = len(self.block_out_channels)
-        if n < 1 or len(self.attention) != n or len(self.num_attention_heads) != n:
-            raise ParamsError("pixel_wm: block_out_channels, attention and num_attention_heads "
-                              "need one entry per UNet level")
-        if self.latent not in ("s2d", "pixel", "vae"):
-            raise ParamsError(f"pixel_wm.latent: {self.latent!r} is not s2d|pixel|vae")
-        if (self.latent == "vae") != bool(self.pretrained):
-            raise ParamsError("pixel_wm: latent vae goes with a pretrained SVD dir, and a "
-                              "pretrained dir with latent vae")
-        if self.residual and self.pretrained:
-            raise ParamsError("pixel_wm.residual: SVD's pretrained UNet predicts absolute "
-                              "latents; residual is for the small UNet trained here")
-        if self.latent_factor < 1 or not self.feature_blocks:
-            raise ParamsError("pixel_wm: latent_factor must be >= 1 and feature_blocks non-empty")
-        if not 0 < self.sigma_min < self.sigma_max or self.feature_sigma <= 0:
-            raise ParamsError("pixel_wm: need 0 < sigma_min < sigma_max and feature_sigma > 0")
-
-
-@dataclass(frozen=True, kw_only=True)
-class FeaturesConfig:
-    """``cache-features``: frozen world-model features of every clip, shared by the variants."""
-
-    root: str = "data/features"  # <root>/<base.profile>/<split>/
-    batch_size: int = 32
 
 
 @dataclass(frozen=True, kw_only=True)

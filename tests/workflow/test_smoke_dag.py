@@ -115,3 +115,16 @@ def test_a_params_change_reruns_exactly_its_readers(smoke_run: SmokeRun) -> None
     n = len(yaml.safe_load((ROOT / "params.yaml").read_text())["policy"]["variants"])
     assert _jobs(proc.stdout) == {"train_policy": n, "rollout_policy": n, "render_report": 1,
                                   "all": 1}, proc.stdout[-3000:]
+
+
+def test_html_report_holds_the_tables_and_figures(smoke_run: SmokeRun, tmp_path: Path) -> None:
+    """``snakemake --report`` of the finished smoke run: one self-contained HTML file with the
+    tables and the figures as results."""
+    assert smoke_run.proc.returncode == 0, smoke_run.proc.stdout[-4000:]
+    out = tmp_path / "report.html"
+    proc = run_snakemake(["--report", str(out), "--configfile", SMOKE], cwd=smoke_run.wf,
+                         timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    html = out.read_text(errors="replace")
+    for name in ("table1.md", "table2.md", "success_by_position.png", "Tables", "Figures"):
+        assert name in html, name

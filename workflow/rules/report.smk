@@ -18,10 +18,15 @@ rule render_report:
         latent_decoder=LATENT_DECODER,
         code=REPORT_CODE,
     output:
-        table1=f"{REPORTS}/table1.md",
-        table2=f"{REPORTS}/table2.md",
+        table1=report(f"{REPORTS}/table1.md", category="Tables", labels={"table": "1"}),
+        table2=report(f"{REPORTS}/table2.md", category="Tables", labels={"table": "2"}),
         index=f"{REPORTS}/index.md",
-        figures=directory(f"{REPORTS}/figures"),
+        figures=report(
+            directory(f"{REPORTS}/figures"),
+            patterns=["{name}.png"],
+            category="Figures",
+            labels={"figure": "{name}"},
+        ),
     params:
         params=PARAMS,
         values=param_values("render_report"),
