@@ -57,6 +57,9 @@ def _run_until(wf: Path, targets: list[str], ready: Callable[[], bool]) -> None:
         finally:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+    # a killed snakemake leaves its lock behind: what a user types before rerunning
+    unlock = run_snakemake(["--unlock", "--configfile", SMOKE], cwd=wf)
+    assert unlock.returncode == 0, unlock.stdout[-2000:]
 
 
 def test_killed_main_job_ends_with_the_same_tables(smoke_run: SmokeRun,

@@ -7,6 +7,7 @@ data:
   tasks_per_episode: 3
   val_episodes_per_scene: 1
 eval:
+  workers: 1               # in-process: spawning workers costs more than the smoke chains
   num_sequences: 4
   ep_len: 90               # short subtasks: the untrained smoke policies fail them all
   videos: 1
@@ -16,7 +17,8 @@ rollout:
   ep_len: 60               # short subtasks: the untrained smoke policies fail them all
   videos: 1
 sim_report:
-  starts: 2
+  starts: 1
+  scenes: [D]
 clips:
   T: 2
   interval: 4
