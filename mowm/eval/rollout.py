@@ -53,9 +53,12 @@ def _run_pool(spec: WorkerSpec, chains: Sequence[Chain], todo: Sequence[int], wo
               ) -> Iterator[dict[str, Any]]:
     """Chains evaluated by ``workers`` processes, yielded as they finish. After a failure the
     pending chains are cancelled, the running ones still delivered, then the error re-raised."""
+    import torch
+
     ctx = multiprocessing.get_context(MP_CONTEXT)
+    threads = max(1, torch.get_num_threads() // workers)  # the cores this process was given
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker,
-                             initargs=(spec,))
+                             initargs=(spec, threads))
     error: BaseException | None = None
     try:
         futures = [ex.submit(run_chain, i, *chains[i]) for i in todo]

@@ -126,9 +126,15 @@ class ChainRunner:
 _RUNNER: ChainRunner | None = None
 
 
-def init_worker(spec: WorkerSpec) -> None:
-    """Process-pool initializer: build this process's env and policy."""
+def init_worker(spec: WorkerSpec, threads: int | None = None) -> None:
+    """Process-pool initializer: build this process's env and policy, with ``threads`` torch
+    threads (the parent's share: workers that each take all cores oversubscribe them, and
+    OpenMP's spinning threads then run many times slower)."""
     global _RUNNER
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
     _RUNNER = ChainRunner(spec)
 
 
