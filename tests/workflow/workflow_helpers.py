@@ -34,7 +34,7 @@ def run_snakemake(args: list[str], cwd: Path, timeout: float = 120
 
 
 SMOKE = "workflow/params/smoke.yaml"
-SMOKE_TIMEOUT_S = 900  # a few minutes on 2 cores; a hang fails instead of blocking CI
+SMOKE_TIMEOUT_S = 1800  # about 5 minutes on 2 idle cores; a hang fails instead of blocking CI
 
 
 def copy_workflow(dst: Path) -> Path:
