@@ -3,6 +3,8 @@
 * ``success_by_position.png``: success rate of the ``i``-th task of a chain (sr1..sr5) per
   measured variant, with the paper's MoWM row dashed for reference.
 * ``training_loss.png``: ``train/loss`` of every variant's policy run (MLflow metric history).
+* ``rollout_keyframes.png``: evenly spaced frames of a recorded rollout (the first video of
+  the first seed of the MoWM variant, paper figure 2);
 * ``pixel_wm_clip_<k>.png`` / ``latent_decoder_strip.png``: copies of the strips that
   ``visualize_pixel_wm`` and ``train_latent_decoder`` wrote.
 """
@@ -22,6 +24,8 @@ from mowm.report.paper import PaperRow
 SUCCESS_FIGURE = "success_by_position.png"
 LOSS_FIGURE = "training_loss.png"
 LATENT_STRIP = "latent_decoder_strip.png"
+ROLLOUT_FIGURE = "rollout_keyframes.png"
+KEYFRAMES = 8
 
 
 @dataclass(frozen=True)
@@ -102,6 +106,28 @@ def strip_sources(params: Params) -> list[tuple[Path, str, str]]:
     return found
 
 
+def keyframe_strip(video: Path, path: Path, frames: int = KEYFRAMES) -> Figure | None:
+    """``frames`` evenly spaced frames of the mp4 ``video`` side by side (None when it has no
+    readable frame)."""
+    import cv2
+    import numpy as np
+
+    cap = cv2.VideoCapture(str(video))
+    all_frames = []
+    ok, img = cap.read()
+    while ok:
+        all_frames.append(img)
+        ok, img = cap.read()
+    cap.release()
+    if not all_frames:
+        return None
+    pick = np.unique(np.linspace(0, len(all_frames) - 1, frames).round().astype(int))
+    tiles = [np.pad(all_frames[i], ((2, 2), (2, 2), (0, 0)), constant_values=255) for i in pick]
+    cv2.imwrite(str(path), np.concatenate(tiles, axis=1))
+    return Figure(path.name, f"Keyframes of a rollout ({len(pick)} of {len(all_frames)} "
+                             f"frames, paper figure 2): {video}.")
+
+
 def copy_strips(params: Params, dest: Path) -> list[Figure]:
     """Copy the strips into ``dest``; the figures made."""
     out = []
@@ -111,5 +137,5 @@ def copy_strips(params: Params, dest: Path) -> list[Figure]:
     return out
 
 
-__all__ = ["LATENT_STRIP", "LOSS_FIGURE", "SUCCESS_FIGURE", "Figure", "copy_strips",
-           "plot_losses", "plot_success", "strip_sources"]
+__all__ = ["LATENT_STRIP", "LOSS_FIGURE", "ROLLOUT_FIGURE", "SUCCESS_FIGURE", "Figure",
+           "copy_strips", "keyframe_strip", "plot_losses", "plot_success", "strip_sources"]

@@ -1,10 +1,11 @@
 # The paper's reported CALVIN ABC->D numbers, copied as printed (three decimals for the success
 # rates, two for the average length). Nothing here is measured by this project.
 source: >-
-  MoWM paper (/work/shared/paper/mowm_paper.tex), Table 1 "Comparison of various embodied action
-  planning methods on the CALVIN dataset" (tab:calvin_results) and Table 2 "Ablation study of the
-  latent and pixel feature fusion approaches in MoWM on the CALVIN dataset" (tab:ablation);
-  CALVIN ABC->D split (train on scenes A, B, C; test on the unseen scene D), 5-task chains.
+  "MoWM: Mixture-of-World-Models for Embodied Planning via Latent-to-Pixel Feature
+  Modulation", Table 1 "Comparison of various embodied action planning methods on the CALVIN
+  dataset" (tab:calvin_results) and Table 2 "Ablation study of the latent and pixel feature
+  fusion approaches in MoWM on the CALVIN dataset" (tab:ablation); CALVIN ABC->D split (train
+  on scenes A, B, C; test on the unseen scene D), 5-task chains.
 split: ABC->D
 table1:
   - {category: Imitation learning-based, method: RT-1, sr: [0.533, 0.222, 0.094, 0.038, 0.013], avg_len: 0.90}

@@ -76,8 +76,10 @@ def make_figures(ctx: Mapping[str, Any], dest: Path) -> list[Any]:
     """Write the figures into ``dest``; the :class:`~mowm.report.figures.Figure` list."""
     from mowm.report.figures import (
         LOSS_FIGURE,
+        ROLLOUT_FIGURE,
         SUCCESS_FIGURE,
         copy_strips,
+        keyframe_strip,
         plot_losses,
         plot_success,
     )
@@ -89,6 +91,12 @@ def make_figures(ctx: Mapping[str, Any], dest: Path) -> list[Any]:
     loss = plot_losses(histories, dest / LOSS_FIGURE)
     if loss is not None:
         figs.append(loss)
+    rows = {r.variant: r for r in ctx["rows"]}
+    row = rows.get("concat") or next(iter(rows.values()), None)  # MoWM's own fusion first
+    videos = sorted(Path(row.results).parent.glob("seed_*/videos/*.mp4")) if row else []
+    strip = keyframe_strip(videos[0], dest / ROLLOUT_FIGURE) if videos else None
+    if strip is not None:
+        figs.append(strip)
     return figs + copy_strips(ctx["params"], dest)
 
 

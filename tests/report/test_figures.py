@@ -6,7 +6,7 @@ from pathlib import Path
 
 from mowm.config import Params
 from mowm.report.collect import MeasuredRow, Stat
-from mowm.report.figures import copy_strips, plot_losses, plot_success
+from mowm.report.figures import copy_strips, keyframe_strip, plot_losses, plot_success
 
 
 def _row(variant: str) -> MeasuredRow:
@@ -35,3 +35,22 @@ def test_copy_strips(tmp_path: Path, monkeypatch, params: Params) -> None:  # no
     figs = copy_strips(params, dest)
     assert [f.name for f in figs] == ["pixel_wm_clip_00.png"]
     assert (dest / "pixel_wm_clip_00.png").read_bytes() == b"png0"
+
+
+def test_keyframe_strip(tmp_path: Path) -> None:
+    import cv2
+    import numpy as np
+
+    video = tmp_path / "chain_0000.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10, (32, 24))
+    for i in range(20):  # frame i is uniformly grey level 10 * i
+        writer.write(np.full((24, 32, 3), 10 * i, dtype=np.uint8))
+    writer.release()
+    fig = keyframe_strip(video, tmp_path / "k.png", frames=4)
+    assert fig is not None and "4 of 20 frames" in fig.caption
+    img = cv2.imread(str(tmp_path / "k.png"))
+    assert img.shape == (28, 4 * 36, 3)  # 2-px white border around each of 4 tiles
+    levels = [int(img[14, 18 + 36 * k, 0]) for k in range(4)]  # tile centres
+    assert levels == sorted(levels) and levels[0] < 15 and levels[-1] > 175  # first..last
+    (tmp_path / "empty.mp4").write_bytes(b"")
+    assert keyframe_strip(tmp_path / "empty.mp4", tmp_path / "e.png") is None
