@@ -39,7 +39,7 @@ def test_smoke_overlay_merges() -> None:
     assert p.data.root == "data/calvin_sim_smoke"
     assert (p.data.episodes_per_scene, p.data.tasks_per_episode) == (1, 3)
     assert p.data.val_episodes_per_scene == 1
-    assert p.eval.num_sequences == 4 and p.eval.videos == 1 and p.sim_report.starts == 2
+    assert p.eval.num_sequences == 4 and p.eval.videos == 1 and p.sim_report.starts == 1
     # keys the overlay does not name keep params.yaml's values (a deep merge)
     assert p.data.workers == base.data.workers == 2
     assert p.data.train_scenes == base.data.train_scenes
