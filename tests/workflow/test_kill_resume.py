@@ -44,9 +44,10 @@ def _run_until(wf: Path, targets: list[str], ready: Callable[[], bool]) -> None:
     env = snakemake_env()
     env["MLFLOW_TRACKING_URI"] = f"sqlite:///{wf.resolve() / 'mlflow.db'}"
     with open(wf / "killed_run.log", "a") as log:
-        proc = subprocess.Popen([sys.executable, "-m", "snakemake", "--cores", "2", *targets,
-                                 "--configfile", SMOKE], cwd=wf, env=env, stdout=log,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+        cmd = [sys.executable, "-m", "snakemake", "--cores", "2", *targets, "--rerun-incomplete",
+               "--configfile", SMOKE]
+        proc = subprocess.Popen(cmd, cwd=wf, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
         deadline = time.monotonic() + SMOKE_TIMEOUT_S
         try:
             while not ready():
@@ -57,8 +58,9 @@ def _run_until(wf: Path, targets: list[str], ready: Callable[[], bool]) -> None:
         finally:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-    # a killed snakemake leaves its lock behind: what a user types before rerunning
-    unlock = run_snakemake(["--unlock", "--configfile", SMOKE], cwd=wf)
+    # a killed snakemake leaves its lock behind (and its outputs marked incomplete, hence
+    # --rerun-incomplete): what a user types before rerunning
+    unlock = run_snakemake(["--unlock", "--cores", "2", "--configfile", SMOKE], cwd=wf)
     assert unlock.returncode == 0, unlock.stdout[-2000:]
 
 
@@ -86,8 +88,8 @@ def test_killed_main_job_ends_with_the_same_tables(smoke_run: SmokeRun,
     assert model.is_dir(), "the rerun did not finish the killed training stage"
 
     # 3. the rerun finishes, resumes the training from its checkpoint, and the tables agree
-    proc = run_snakemake(["--cores", "2", *targets, "--configfile", SMOKE], cwd=wf,
-                         timeout=SMOKE_TIMEOUT_S)
+    proc = run_snakemake(["--cores", "2", *targets, "--rerun-incomplete", "--configfile", SMOKE],
+                         cwd=wf, timeout=SMOKE_TIMEOUT_S)
     assert proc.returncode == 0, proc.stdout[-6000:]
     log = (wf / "logs" / "train_latent_wm" / f"{profile}.log").read_text()
     assert "resum" in log.lower(), log[-2000:]

@@ -122,8 +122,8 @@ def test_html_report_holds_the_tables_and_figures(smoke_run: SmokeRun, tmp_path:
     tables and the figures as results."""
     assert smoke_run.proc.returncode == 0, smoke_run.proc.stdout[-4000:]
     out = tmp_path / "report.html"
-    proc = run_snakemake(["--report", str(out), "--configfile", SMOKE], cwd=smoke_run.wf,
-                         timeout=300)
+    proc = run_snakemake(["--report", str(out), "--cores", "2", "--configfile", SMOKE],
+                         cwd=smoke_run.wf, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:]
     html = out.read_text(errors="replace")
     for name in ("table1.md", "table2.md", "success_by_position.png", "Tables", "Figures"):
