@@ -3,6 +3,7 @@ ends with the same tables as the uninterrupted smoke run (issue 6's reliability 
 
 from __future__ import annotations
 
+import difflib
 import json
 import os
 import re
@@ -18,7 +19,8 @@ from workflow_helpers import ROOT, SMOKE, SMOKE_TIMEOUT_S, SmokeRun, run_snakema
 
 POLL_S = 0.05
 # what differs between two runs of the same tables: MLflow ids, the tracking store's path
-VOLATILE = (re.compile(r"experiments/\d+/runs/[0-9a-f]{32}"), re.compile(r"sqlite:///\S+"))
+VOLATILE = (re.compile(r"experiments/\d+/runs/[0-9a-f]{32}"), re.compile(r"`[0-9a-f]{8}`"),
+            re.compile(r"sqlite:///\S+"))
 
 
 def _tables(reports: Path) -> dict[str, str]:
@@ -93,4 +95,8 @@ def test_killed_main_job_ends_with_the_same_tables(smoke_run: SmokeRun,
     assert proc.returncode == 0, proc.stdout[-6000:]
     log = (wf / "logs" / "train_latent_wm" / f"{profile}.log").read_text()
     assert "resum" in log.lower(), log[-2000:]
-    assert _tables(wf / reports) == _tables(smoke_run.wf / reports)
+    got, want = _tables(wf / reports), _tables(smoke_run.wf / reports)
+    for name in want:
+        diff = "\n".join(difflib.unified_diff(want[name].splitlines(), got[name].splitlines(),
+                                               "uninterrupted", "killed and rerun", lineterm=""))
+        assert not diff, f"{name}:\n{diff}"
