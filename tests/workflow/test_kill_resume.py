@@ -75,10 +75,11 @@ def test_killed_main_job_ends_with_the_same_tables(smoke_run: SmokeRun,
     targets = [f"{reports}/table1.md", f"{reports}/table2.md"]
     wf = workflow_copy()
 
-    # 1. killed in a training stage, after its first checkpoint and before its output
+    # 1. killed in a training stage, after its first complete checkpoint, before its output
     ckpt = wf / "checkpoints" / "train_latent_wm" / profile
     model = wf / "models" / "latent_wm" / profile
-    _run_until(wf, targets, lambda: ckpt.is_dir() and any(ckpt.iterdir()))
+    # (a complete checkpoint: step_* is renamed into place; .step_*.tmp-* is a write under way)
+    _run_until(wf, targets, lambda: ckpt.is_dir() and any(ckpt.glob("step_*")))
     assert not model.exists(), "the training stage had finished before the kill"
 
     # 2. killed in an evaluation stage, after its first chain
