@@ -136,6 +136,7 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
   diffusion_steps_train: 100  # diffusers DDPMScheduler (training)
   diffusion_steps_sample: 10  # inference steps of the sampler
   sampler: ddim            # ddim | ddpm (diffusers schedulers)
+  prediction: epsilon      # epsilon (eq. 7) | sample (predict the clean chunk a_0)
   beta_schedule: squaredcos_cap_v2
   execute_steps: 8         # actions of each sampled chunk executed at rollout (<= chunk)
   eval_every: 200          # validation action error (scene D clips) every this many steps

@@ -270,6 +270,7 @@ class PolicyConfig(TrainSection):
     diffusion_steps_train: int = 100  # DDPMScheduler (training, eq. 7)
     diffusion_steps_sample: int = 10  # inference steps of the sampler
     sampler: str = "ddim"  # ddim | ddpm (both diffusers schedulers)
+    prediction: str = "epsilon"  # eps_theta's target: epsilon (eq. 7) | sample (the chunk a_0)
     beta_schedule: str = "squaredcos_cap_v2"
     execute_steps: int = 8  # actions of each sampled chunk executed at rollout
     eval_every: int = 200  # validation action error every this many steps (0: at the end only)
@@ -288,6 +289,8 @@ class PolicyConfig(TrainSection):
                               f"({self.diffusion_steps_train})")
         if self.sampler not in ("ddim", "ddpm"):
             raise ParamsError(f"policy.sampler: {self.sampler!r} is not ddim|ddpm")
+        if self.prediction not in ("epsilon", "sample"):
+            raise ParamsError(f"policy.prediction: {self.prediction!r} is not epsilon|sample")
         if self.execute_steps < 1:
             raise ParamsError("policy.execute_steps: must be >= 1")
 

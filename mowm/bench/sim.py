@@ -153,7 +153,10 @@ def _render_figures(env: Any, visual: str, params: Params, st: Settings) -> list
     r = measure_rate(gripper, st.seconds, st.repeats)
     figs.append(r.figure("render", f"gripper camera {s.gripper_image_size}px, robot {visual}",
                          "frames/s", size=s.gripper_image_size, visual=visual))
-    r = measure_rate(env.get_obs, st.seconds, st.repeats)
+    def obs() -> None:  # the images are rendered when read (mowm.sim.observation)
+        dict(env.get_obs()["rgb_obs"])
+
+    r = measure_rate(obs, st.seconds, st.repeats)
     figs.append(r.figure("render", f"obs static {s.image_size}px + gripper "
                          f"{s.gripper_image_size}px, robot {visual}", "obs/s", visual=visual))
     return figs

@@ -39,7 +39,8 @@ CONFIG_FILE = "model_config.json"
 MODEL_FILE = "model.safetensors"
 ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head_width", "head_depth", "head_heads",
              "ffn_mult", "dropout", "diffusion_steps_train", "diffusion_steps_sample",
-             "sampler", "beta_schedule", "execute_steps")
+             "sampler", "beta_schedule", "execute_steps", "prediction")
+ARCH_DEFAULTS = {"prediction": "epsilon"}  # keys a model saved before they existed lacks
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 
@@ -130,7 +131,8 @@ def save_policy(model: Policy, out_dir: str | os.PathLike[str],
 
 def build_policy(config: Mapping[str, Any]) -> Policy:
     """An untrained :class:`Policy` from a ``model_config.json`` mapping."""
-    arch = {k: config[k] for k in ARCH_KEYS}
+    arch = {k: config[k] if k in config or k not in ARCH_DEFAULTS else ARCH_DEFAULTS[k]
+            for k in ARCH_KEYS}
     arch["frame_channels"] = tuple(arch["frame_channels"])
     shapes = {k: config[k] for k in SHAPE_KEYS}
     return Policy(PolicyConfig(**arch), shapes.pop("variant"), **shapes)

@@ -14,7 +14,11 @@ condition tokens are
   also added to every action token.
 
 Training minimises eq. 7, ``L_denoise = E_{a_0, eps, k} || eps - eps_theta(a_k, Phi_final, k)
-||^2`` with diffusers' ``DDPMScheduler`` (epsilon prediction, ``add_noise``); sampling runs
+||^2`` with diffusers' ``DDPMScheduler`` (epsilon prediction, ``add_noise``). With
+``policy.prediction: sample`` the network predicts the clean chunk instead and the loss is
+``|| a_0 - x_theta(a_k, Phi_final, k) ||^2`` (the same model: eps and a_0 determine each other
+given a_k; Diffusion Policy's and diffusers' ``prediction_type="sample"``), which learns the
+conditioning several times faster on a small budget (see the issue note); sampling runs
 ``policy.diffusion_steps_sample`` steps of diffusers' ``DDIMScheduler`` (eta = 0, so a seeded
 generator gives the same chunk) or ``DDPMScheduler`` (``policy.sampler``). Actions are in the
 normalised space of :mod:`mowm.policy.normalize` ([-1, 1]; the schedulers clip to it).
@@ -53,7 +57,7 @@ def make_schedulers(cfg: PolicyConfig) -> tuple[DDPMScheduler, DDIMScheduler | D
     schedule; ``trailing`` spacing so the first of few sampling steps starts from pure noise."""
     common: dict[str, Any] = dict(num_train_timesteps=cfg.diffusion_steps_train,
                                   beta_schedule=cfg.beta_schedule, clip_sample=True,
-                                  clip_sample_range=1.0, prediction_type="epsilon",
+                                  clip_sample_range=1.0, prediction_type=cfg.prediction,
                                   timestep_spacing="trailing")
     train = DDPMScheduler(**common)
     sample = DDIMScheduler(**common) if cfg.sampler == "ddim" else DDPMScheduler(**common)
@@ -108,8 +112,9 @@ class DiffusionHead(nn.Module):
 
     def denoise(self, noisy: torch.Tensor, timesteps: torch.Tensor,
                 memory: torch.Tensor) -> torch.Tensor:
-        """eps_theta(a_k, Phi_final, k): noise [B, chunk, A] predicted from the noisy chunk,
-        timesteps [B] and :meth:`encode_condition`'s tokens."""
+        """eps_theta(a_k, Phi_final, k): the noise [B, chunk, A] (``prediction: sample``: the
+        clean chunk) predicted from the noisy chunk, timesteps [B] and
+        :meth:`encode_condition`'s tokens."""
         temb = self.time_emb(self.time_proj(timesteps).to(noisy.dtype))  # [B, W]
         x = self.action_in(noisy) + self.action_pos + temb[:, None]
         mem = torch.cat([temb[:, None], memory], dim=1)
@@ -118,7 +123,8 @@ class DiffusionHead(nn.Module):
     def loss(self, cond: HeadCondition, actions: torch.Tensor,
              generator: torch.Generator | None = None) -> torch.Tensor:
         """eq. 7: ``|| eps - eps_theta(a_k, Phi_final, k) ||^2`` (mean) for normalised
-        ``actions`` [B, chunk, A], k uniform over the DDPM steps, a_k by ``add_noise``."""
+        ``actions`` [B, chunk, A], k uniform over the DDPM steps, a_k by ``add_noise``; the
+        target is ``actions`` itself when ``policy.prediction`` is ``sample``."""
         b = cond.batch_size
         if actions.shape != (b, self.chunk, self.action_dim):
             raise ValueError(f"head: actions {tuple(actions.shape)} are not [{b}, {self.chunk},"
@@ -128,7 +134,8 @@ class DiffusionHead(nn.Module):
         k = torch.randint(0, self.noise_scheduler.config.num_train_timesteps, (b,),
                           generator=generator, device=dev)
         noisy = self.noise_scheduler.add_noise(actions, noise, k)
-        return F.mse_loss(self.denoise(noisy, k, self.encode_condition(cond)), noise)
+        target = actions if self.cfg.prediction == "sample" else noise
+        return F.mse_loss(self.denoise(noisy, k, self.encode_condition(cond)), target)
 
     @torch.no_grad()
     def sample(self, cond: HeadCondition, generator: torch.Generator | None = None

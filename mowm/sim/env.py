@@ -4,6 +4,8 @@ drawer, a button that toggles a green LED, a switch that toggles a lightbulb and
 The interface is calvin_env's, so an evaluator written for CALVIN runs on it unchanged:
 ``reset(robot_obs=None, scene_obs=None) -> obs``, ``step(action) -> (obs, 0, False, info)``,
 ``get_info()``, ``obs = {"rgb_obs": {"rgb_static", "rgb_gripper"}, "robot_obs", "scene_obs"}``.
+``rgb_obs`` is a :class:`~mowm.sim.observation.LazyImages`: a camera is rendered when it is
+read (before the next ``step``), so steps whose images nobody reads cost no rendering.
 Physics at 240 Hz, control at 30 Hz; deterministic for a given seed and action sequence.
 """
 
@@ -17,6 +19,7 @@ from pybullet_utils import bullet_client
 
 from mowm.sim import assets
 from mowm.sim.camera import Camera, gripper_view, static_view
+from mowm.sim.observation import LazyImages
 from mowm.sim.robot import Panda
 from mowm.sim.scenes import Layout, get_layout
 
@@ -52,6 +55,7 @@ class PlayTableEnv:
         self.cfg = config or EnvConfig()
         self.seed = seed
         self.pb = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self.tick = 0  # advances whenever the simulation does (observations' images expire)
         self.static_cam = Camera(*static_view(), self.cfg.image_size)
         self.reset()
 
@@ -104,6 +108,7 @@ class PlayTableEnv:
     def reset(self, robot_obs: np.ndarray | None = None, scene_obs: np.ndarray | None = None):
         """Reset to the given CALVIN ``robot_obs`` (15,) / ``scene_obs`` (24,), or the neutral
         robot and a default scene."""
+        self.tick += 1
         self._build()
         self.robot.reset(robot_obs)
         if scene_obs is None:
@@ -116,6 +121,7 @@ class PlayTableEnv:
 
     def step(self, action):
         """Apply one 30 Hz action (8 physics steps); returns ``(obs, 0, False, info)``."""
+        self.tick += 1
         self.last_abs_action = self.robot.apply_action(action)
         for _ in range(PHYSICS_HZ // CONTROL_HZ):
             self.pb.stepSimulation()
@@ -123,13 +129,17 @@ class PlayTableEnv:
         return self.get_obs(), 0, False, self.get_info()
 
     def get_obs(self) -> dict:
-        rgb = {}
+        cams = {}
         if self.cfg.render:
-            rgb["rgb_static"] = self.static_cam.render(self.pb)
+            cams["rgb_static"] = lambda: self.static_cam.render(self.pb)
             if self.cfg.gripper_camera:
-                view, proj = gripper_view(self.pb, self.robot)
-                rgb["rgb_gripper"] = Camera(view, proj, self.cfg.gripper_image_size).render(self.pb)
+                cams["rgb_gripper"] = self._render_gripper
+        rgb = LazyImages(cams, lambda: self.tick, self.tick)
         return {"rgb_obs": rgb, "robot_obs": self.robot.robot_obs(), "scene_obs": self.scene_obs()}
+
+    def _render_gripper(self) -> np.ndarray:
+        view, proj = gripper_view(self.pb, self.robot)
+        return Camera(view, proj, self.cfg.gripper_image_size).render(self.pb)
 
     def get_info(self) -> dict:
         """calvin_env's info dict: ``robot_info`` and ``scene_info``."""

@@ -115,3 +115,32 @@ def test_learns_condition_to_action_mapping() -> None:
         after, after_shuffled = eval_loss(cond), eval_loss(shuffled)
     assert after < 0.5 * before, (before, after)
     assert after < after_shuffled, (after, after_shuffled)
+
+
+@pytest.mark.parametrize("prediction", ["epsilon", "sample"])
+def test_prediction_target(prediction: str) -> None:
+    """``policy.prediction``: the loss is zero exactly when eps_theta returns its target (the
+    noise for ``epsilon``, the clean chunk for ``sample``), and both schedulers know it."""
+    cfg = tiny_cfg(prediction=prediction)
+    h = _head(cfg)
+    assert h.noise_scheduler.config.prediction_type == prediction
+    assert h.sampler.config.prediction_type == prediction
+    c, a = _cond(cfg), torch.rand(2, CHUNK, ACTION_DIM) * 2 - 1
+    noise = torch.randn(a.shape, generator=torch.Generator().manual_seed(0))
+    target = a if prediction == "sample" else noise
+    h.denoise = lambda *_: target  # type: ignore[method-assign]
+    assert h.loss(c, a, generator=torch.Generator().manual_seed(0)).item() == 0.0
+    other = noise if prediction == "sample" else a
+    h.denoise = lambda *_: other  # type: ignore[method-assign]
+    assert h.loss(c, a, generator=torch.Generator().manual_seed(0)).item() > 0.1
+
+
+def test_sample_prediction_samples_the_predicted_chunk() -> None:
+    """With ``sample`` prediction a denoiser that always returns a chunk makes DDIM end on that
+    chunk (clipped to [-1, 1]), whatever the starting noise."""
+    cfg = tiny_cfg(prediction="sample")
+    h = _head(cfg).eval()
+    chunk = torch.rand(2, CHUNK, ACTION_DIM) * 1.6 - 0.8
+    h.denoise = lambda *_: chunk  # type: ignore[method-assign]
+    out = h.sample(_cond(cfg), generator=torch.Generator().manual_seed(3))
+    torch.testing.assert_close(out, chunk, atol=1e-4, rtol=0)

@@ -11,7 +11,7 @@ import torch
 from torch import nn
 
 from mowm.config import ROOT, ParamsError, PolicyConfig, load_params
-from mowm.policy import CONFIG_FILE, Policy, load_policy, save_policy
+from mowm.policy import CONFIG_FILE, Policy, build_policy, load_policy, save_policy
 from mowm.policy.fusion import FUSIONS
 from mowm.policy.normalize import GRIPPER_DIM
 from tests.policy.policy_helpers import (
@@ -115,6 +115,8 @@ def test_save_load_round_trip(name: str, tmp_path: Path) -> None:
     assert torch.equal(q.action_norm.scale, p.action_norm.scale) and bool(q.state_norm.fitted)
     assert torch.equal(q.sample(batch, generator=torch.Generator().manual_seed(3)), want)
     assert q.cfg.frame_channels == p.cfg.frame_channels
+    old = {k: v for k, v in cfg.items() if k != "prediction"}  # saved before the key existed
+    assert build_policy(old).cfg.prediction == "epsilon"
     with pytest.raises(FileNotFoundError, match="no policy"):
         load_policy(tmp_path / "absent")
 

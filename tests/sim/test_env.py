@@ -45,6 +45,12 @@ def actions(n: int, seed: int = 0) -> list[np.ndarray]:
     return out
 
 
+def _read(obs: dict) -> dict:
+    """``obs`` with its images rendered now (they are rendered when read, before the next
+    step: :mod:`mowm.sim.observation`)."""
+    return {**obs, "rgb_obs": dict(obs["rgb_obs"])}
+
+
 # ------------------------------------------------------------------------------ protocol
 def test_protocol_and_shapes(params: Params) -> None:
     env = make_env(params, gripper_camera=True, gripper_image_size=48)
@@ -121,9 +127,9 @@ def test_deterministic(params: Params) -> None:
     try:
         runs = []
         for e in envs:
-            frames = [e.reset()]
+            frames = [_read(e.reset())]
             for a in actions(40, seed=3):
-                frames.append(e.step(a)[0])
+                frames.append(_read(e.step(a)[0]))
             runs.append(frames)
         moved = np.abs(runs[0][-1]["robot_obs"][:3] - runs[0][0]["robot_obs"][:3]).max()
         assert moved > 0.01  # the sequence really did something

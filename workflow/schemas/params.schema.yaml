@@ -195,6 +195,7 @@ properties:
       diffusion_steps_train: {type: integer, minimum: 1}
       diffusion_steps_sample: {type: integer, minimum: 1}
       sampler: {type: string, enum: [ddim, ddpm]}
+      prediction: {type: string, enum: [epsilon, sample]}
       beta_schedule: {type: string, enum: [linear, scaled_linear, squaredcos_cap_v2, sigmoid]}
       execute_steps: {type: integer, minimum: 1}
       eval_every: {type: integer, minimum: 0}
