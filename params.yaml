@@ -136,18 +136,21 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
   diffusion_steps_train: 100  # diffusers DDPMScheduler (training)
   diffusion_steps_sample: 10  # inference steps of the sampler
   sampler: ddim            # ddim | ddpm (diffusers schedulers)
-  prediction: epsilon      # epsilon (eq. 7) | sample (predict the clean chunk a_0)
+  prediction: sample       # epsilon (eq. 7, the paper) | sample (the clean chunk a_0): on this
+                           # budget sample learns the conditioning ~2x faster (val action MSE
+                           # 0.055 vs 0.081 after 1200 steps, the `none` variant)
   beta_schedule: squaredcos_cap_v2
   execute_steps: 8         # actions of each sampled chunk executed at rollout (<= chunk)
-  eval_every: 200          # validation action error (scene D clips) every this many steps
+  eval_every: 400          # validation action error (scene D clips) every this many steps
   eval_clips: 64
-  steps: 600
+  steps: 1200
   batch_size: 32
-  lr: 0.0001               # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05
+  lr: 0.0003               # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05; 3e-4 for
+                           # this short schedule (val MSE 0.055 vs 0.059 at 1200 steps)
   final_lr: 0.0
   warmup: 50
   weight_decay: 0.05
-  checkpoint_every: 200
+  checkpoint_every: 400
   log_every: 10
 
 pixel_wm:                  # `mowm train-pixel-wm`: G of eq. 1 (SVD UNet + text cross-attention)

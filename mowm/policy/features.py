@@ -5,9 +5,9 @@ current frame and an instruction, and the feature cache that every policy varian
 and the latent world model F) frozen, and computes for frames [B, 3, H, W] in [0, 1]
 
 * ``phi_pixel`` [B, T, N_s, C_low]: one UNet pass of G (:meth:`PixelWorldModel.features`)
-  whose noise is drawn from a generator seeded with ``base.seed`` *for every sample alone*, so
-  a clip's features do not depend on its batch: the cache (batches) and a rollout (one frame)
-  compute the same numbers;
+  whose noise is one sample's draw from a generator seeded with ``base.seed``, shared by every
+  item of a batch (``shared_noise``), so a clip's features do not depend on its batch: the
+  cache (batches) and a rollout (one frame) compute the same numbers;
 * ``phi_latent`` [B, T, N_s, C_latent]: F's autoregressive rollout ``predict(E(x_0), c)``.
 
 ``mowm cache-features`` stores both for every clip of both splits as fp16 memmaps in
@@ -98,11 +98,8 @@ class WorldModels:
         text, mask, _ = self.text_inputs(instructions)
         out: dict[str, torch.Tensor] = {}
         if self.pixel is not None:
-            seed = self.params.base.seed
-            out["phi_pixel"] = torch.cat([
-                self.pixel.features(frame[i:i + 1], text[i:i + 1], mask[i:i + 1],
-                                    torch.Generator(self.device).manual_seed(seed))
-                for i in range(len(frame))])
+            gen = torch.Generator(self.device).manual_seed(self.params.base.seed)
+            out["phi_pixel"] = self.pixel.features(frame, text, mask, gen, shared_noise=True)
         if self.latent is not None:
             tok = encode_frames(self.encoder, frame, self.params.tokens.grid)
             out["phi_latent"] = self.latent.predict(tok, text, mask)

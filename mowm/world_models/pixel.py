@@ -73,6 +73,15 @@ def _bcast(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
     return x.reshape(-1, *([1] * (like.ndim - 1)))
 
 
+def _randn(shape: tuple[int, ...], generator: torch.Generator | None, like: torch.Tensor,
+           shared: bool) -> torch.Tensor:
+    """Gaussian noise of ``shape`` (device and dtype of ``like``); ``shared``: one item's
+    draw, expanded over the batch."""
+    one = (1, *shape[1:]) if shared else shape
+    noise = torch.randn(one, generator=generator, device=like.device, dtype=like.dtype)
+    return noise.expand(shape) if shared else noise
+
+
 def bilinear_to_grid(v: torch.Tensor, grid: int) -> torch.Tensor:
     """U_{h,w} of eq. 3: [N, C, h_i, w_i] -> [N, grid*grid, C] by bilinear interpolation
     (``align_corners=False``, no antialiasing), tokens in row-major order."""
@@ -194,11 +203,13 @@ class PixelWorldModel(nn.Module):
         return ((x + 1) / 2).clamp(0, 1).unflatten(0, (b, t))
 
     def condition(self, frame: torch.Tensor, noise_aug: torch.Tensor,
-                  generator: torch.Generator | None = None) -> torch.Tensor:
+                  generator: torch.Generator | None = None, shared_noise: bool = False
+                  ) -> torch.Tensor:
         """SVD's conditioning latent: the frame [B, 3, H, W] in [0, 1] with Gaussian noise of
-        std ``noise_aug`` [B] added in [-1, 1] pixel space, encoded (unscaled)."""
+        std ``noise_aug`` [B] added in [-1, 1] pixel space, encoded (unscaled).
+        ``shared_noise``: one noise draw for every item (see :meth:`features`)."""
         x = frame * 2 - 1
-        noise = torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+        noise = _randn(x.shape, generator, x, shared_noise)
         return self.codec.encode(x + _bcast(noise_aug, x) * noise)
 
     def denoise(self, z_noisy: torch.Tensor, sigma: torch.Tensor, cond: torch.Tensor,
@@ -239,12 +250,12 @@ class PixelWorldModel(nn.Module):
 
     # ---------------------------------------------------------------- inference
     def _start(self, frame: torch.Tensor, text: torch.Tensor, text_mask: torch.Tensor,
-               generator: torch.Generator | None) -> tuple[torch.Tensor, ...]:
+               generator: torch.Generator | None, shared_noise: bool = False
+               ) -> tuple[torch.Tensor, ...]:
         b = frame.shape[0]
         aug = frame.new_full((b,), self.cfg.noise_aug_strength)
-        cond = self.condition(frame, aug, generator)
-        shape = (b, self.T, *cond.shape[1:])
-        noise = torch.randn(shape, generator=generator, device=frame.device, dtype=cond.dtype)
+        cond = self.condition(frame, aug, generator, shared_noise)
+        noise = _randn((b, self.T, *cond.shape[1:]), generator, cond, shared_noise)
         return cond, self.encode_text(text, text_mask), self.added_time_ids(aug), noise
 
     @contextlib.contextmanager
@@ -265,15 +276,18 @@ class PixelWorldModel(nn.Module):
     @torch.no_grad()
     def features(self, frame: torch.Tensor, text: torch.Tensor, text_mask: torch.Tensor,
                  generator: torch.Generator | None = None, *, grid: int | None = None,
-                 return_denoised: bool = False
+                 return_denoised: bool = False, shared_noise: bool = False
                  ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """Eq. 3: Phi_pixel [B, T, N_s, C_low] of ONE UNet pass at ``cfg.feature_sigma`` (VPP:
         the highest noise level) from seeded noise, the up-blocks ``cfg.feature_blocks`` hooked,
         each bilinearly resized to the ``grid x grid`` token grid (default: the model's,
         ``tokens.grid`` at training) and concatenated on channels (N_s = grid^2).
-        ``return_denoised`` also gives that pass's one-step prediction [B, T, 3, H, W]."""
+        ``return_denoised`` also gives that pass's one-step prediction [B, T, 3, H, W].
+        ``shared_noise``: every item gets the noise a batch of one would draw from
+        ``generator``, so a batch of B items equals B calls on one item each with a fresh
+        generator of the same seed (the feature cache and the planner agree)."""
         b = frame.shape[0]
-        cond, ctx, ids, noise = self._start(frame, text, text_mask, generator)
+        cond, ctx, ids, noise = self._start(frame, text, text_mask, generator, shared_noise)
         sigma = frame.new_full((b,), self.cfg.feature_sigma)
         store: dict[int, torch.Tensor] = {}
         with self._hooks(store):  # the sampler's convention: z = sqrt(sigma^2 + 1) * noise

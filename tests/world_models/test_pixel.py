@@ -174,6 +174,19 @@ def test_features_shapes_channels_and_resize_of_the_hooked_up_blocks() -> None:
     assert only.features(frame, text, mask).shape == (3, T, GRID * GRID, 32)
 
 
+def test_shared_noise_batch_equals_items_alone() -> None:
+    """``shared_noise``: a batch's features are those of each item with its own generator of
+    the same seed (how the feature cache batches what the planner computes per frame)."""
+    m = tiny()
+    frame, text, mask = inputs()
+    batch = m.features(frame, text, mask, torch.Generator().manual_seed(5), shared_noise=True)
+    alone = torch.cat([m.features(frame[i:i + 1], text[i:i + 1], mask[i:i + 1],
+                                  torch.Generator().manual_seed(5)) for i in range(3)])
+    torch.testing.assert_close(batch, alone, rtol=1e-4, atol=1e-5)
+    drawn = m.features(frame, text, mask, torch.Generator().manual_seed(5))
+    assert not torch.allclose(drawn[1:], alone[1:])  # without it, items draw their own noise
+
+
 def test_loss_sample_and_save_load_round_trip(tmp_path) -> None:
     m = tiny()
     frame, text, mask = inputs(2)
