@@ -140,4 +140,22 @@ class Tracker:
         self.client.set_terminated(self.run_id, status)
 
 
-__all__ = ["Tracker", "artifact_location", "flatten", "tracking_uri"]
+def record_model(run_id: str | None, stage: str, tracking: Any, model: str | os.PathLike[str],
+                 artifacts: tuple[str | os.PathLike[str], ...] = (),
+                 metrics: Mapping[str, float] | None = None, step: int = 0) -> None:
+    """After a training stage wrote its final model: reopen its run ``run_id`` (nothing when
+    ``None``, i.e. untracked), log the final ``metrics`` at ``step``, tag ``mowm.model`` with
+    the model's path, attach the ``artifacts`` files and end the run. ``tracking`` is the
+    params' ``tracking`` section (``uri``, ``experiment``)."""
+    if run_id is None:
+        return
+    tracker = Tracker(stage, uri=tracking.uri, experiment=tracking.experiment, run_id=run_id)
+    if metrics:
+        tracker.log_metrics(metrics, step)
+    tracker.set_tag("mowm.model", model)
+    for path in artifacts:
+        tracker.log_artifact(path)
+    tracker.finish()
+
+
+__all__ = ["Tracker", "artifact_location", "flatten", "record_model", "tracking_uri"]

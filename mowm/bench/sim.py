@@ -96,9 +96,14 @@ def _env(params: Params, scene: str, render: bool, **sim: Any) -> Any:
     return PlayTableEnv(scene, EnvConfig(render=render, **opts), seed=params.base.seed)
 
 
+def _step_and_look(env: Any, act: Any) -> None:
+    """One control step whose images are read (they are rendered when read)."""
+    dict(env.step(act())[0]["rgb_obs"])
+
+
 def _control_rate(env: Any, st: Settings, seed: int) -> Rate:
     act = SafeRandomActions(env, seed)
-    return measure_rate(lambda: env.step(act()), st.seconds, st.repeats, warmup=5)
+    return measure_rate(lambda: _step_and_look(env, act), st.seconds, st.repeats, warmup=5)
 
 
 # ------------------------------------------------------------------------------- figures
@@ -176,7 +181,7 @@ def _control_worker(params: Params, scene: str, st: Settings, seed: int, barrier
             barrier.wait(BARRIER_TIMEOUT)
             n, t0 = 0, time.perf_counter()
             while True:
-                env.step(act())
+                _step_and_look(env, act)
                 n += 1
                 dt = time.perf_counter() - t0
                 if dt >= st.seconds and n >= 3:

@@ -131,6 +131,12 @@ def clean_action(action: np.ndarray) -> np.ndarray:
     return a
 
 
+def rendered(obs: dict) -> dict:
+    """``obs`` with its camera images rendered now: the env renders them when read, before its
+    next step (:mod:`mowm.sim.observation`), and a frame is recorded after that step."""
+    return {**obs, "rgb_obs": dict(obs["rgb_obs"])}
+
+
 def frame_arrays(obs: dict, rel: np.ndarray, absolute: np.ndarray) -> dict[str, np.ndarray]:
     """The CALVIN frame of one step."""
     out = {"actions": np.asarray(absolute, dtype=np.float64),
@@ -156,7 +162,7 @@ def run_episode(job: Job, cfg: EpisodeConfig, sink: Sink | None = None,
     try:
         states = valid_initial_states()
         initial = states[int(rng.integers(len(states)))]
-        obs = env.reset(scene_obs=scene_obs_for_state(initial, env.layout, rng))
+        obs = rendered(env.reset(scene_obs=scene_obs_for_state(initial, env.layout, rng)))
         frame = 0
         log: list[dict[str, Any]] = []
 
@@ -166,7 +172,7 @@ def run_episode(job: Job, cfg: EpisodeConfig, sink: Sink | None = None,
             if sink is not None:
                 sink(frame, frame_arrays(obs, rel, env.last_abs_action))
             frame += 1
-            obs = new_obs
+            obs = rendered(new_obs)
             if progress is not None:
                 progress(1)
             return info

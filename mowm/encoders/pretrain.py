@@ -208,7 +208,7 @@ def pretrain_encoder(params: Params, *, progress: bool = True,
     from mowm.encoders.probe import probe_rows
     from mowm.encoders.vjepa import build_config
     from mowm.paths import ckpt_dir, model_dir
-    from mowm.tracking import Tracker
+    from mowm.tracking import record_model
     from mowm.train import TrainConfig, Trainer, seed_everything
     from mowm.train.checkpoint import write_json_atomic
 
@@ -241,15 +241,12 @@ def pretrain_encoder(params: Params, *, progress: bool = True,
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    if track and result.run_id is not None:
-        tracker = Tracker(STAGE, uri=params.tracking.uri, experiment=params.tracking.experiment,
-                          run_id=result.run_id)
+    if track:
         pre, rnd = summary["pretrained"]["r2"], summary["random"]["r2"]
-        tracker.log_metrics({"probe/r2_pretrained": pre, "probe/r2_random": rnd,
-                             "probe/r2_gain": pre - rnd}, result.step)
-        tracker.set_tag("mowm.model", final / ENCODER_DIR)
-        tracker.log_artifact(final / PROBE_FILE)
-        tracker.finish()
+        record_model(result.run_id, STAGE, params.tracking, final / ENCODER_DIR,
+                     (final / PROBE_FILE,), {"probe/r2_pretrained": pre,
+                                             "probe/r2_random": rnd, "probe/r2_gain": pre - rnd},
+                     result.step)
     return {"probe": summary, "steps": result.step, "loss": result.loss,
             "model_dir": str(final), "run_id": result.run_id}
 

@@ -52,7 +52,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     from mowm.policy.features import FeatureCache, features_dir
     from mowm.policy.fusion import check_variants
     from mowm.policy.normalize import clip_statistics
-    from mowm.tracking import Tracker
+    from mowm.tracking import record_model
     from mowm.train import TrainConfig, Trainer, seed_everything
     from mowm.train.checkpoint import write_json_atomic
 
@@ -106,12 +106,8 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
                    "parameters": n_params}
         save_policy(model, tmp, {"world_models": hashes, "profile": params.base.profile})
         write_json_atomic(tmp / METRICS_FILE, metrics)
-    if track and result.run_id is not None:
-        tracker = Tracker(stage, uri=params.tracking.uri, experiment=params.tracking.experiment,
-                          run_id=result.run_id)
-        tracker.set_tag("mowm.model", final)
-        tracker.log_artifact(final / METRICS_FILE)
-        tracker.finish()
+    if track:
+        record_model(result.run_id, stage, params.tracking, final, (final / METRICS_FILE,))
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
             "seconds": time.perf_counter() - t0}
 

@@ -89,7 +89,7 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
     from mowm.data.calvin import atomic_dir
     from mowm.encoders.text import load_text_embeddings
     from mowm.paths import ckpt_dir, clips_split, model_dir, text_file, tokens_split
-    from mowm.tracking import Tracker
+    from mowm.tracking import record_model
     from mowm.train import TrainConfig, Trainer, seed_everything
     from mowm.train.checkpoint import TRAINER_FILE, write_json_atomic
     from mowm.world_models.latent import load_latent_wm
@@ -167,15 +167,11 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
         state = json.loads((tmp / TRAINER_FILE).read_text())
         write_json_atomic(tmp / TRAINER_FILE, {**state, "model": str(final / "model.safetensors")})
         write_json_atomic(tmp / METRICS_FILE, metrics)
-    if track and result.run_id is not None:
-        tracker = Tracker(STAGE, uri=params.tracking.uri, experiment=params.tracking.experiment,
-                          run_id=result.run_id)
-        tracker.log_metrics({f"final/{k}": v for k, v in metrics.items()
-                             if k.endswith("mse")}, result.step)
-        tracker.set_tag("mowm.model", final)
-        for name in (STRIP_FILE, METRICS_FILE):
-            tracker.log_artifact(final / name)
-        tracker.finish()
+    if track:
+        record_model(result.run_id, STAGE, params.tracking, final,
+                     (final / STRIP_FILE, final / METRICS_FILE),
+                     {f"final/{k}": v for k, v in metrics.items() if k.endswith("mse")},
+                     result.step)
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "strip": final / STRIP_FILE,
             "train_frames": len(train), "seconds": time.perf_counter() - t0}
 

@@ -94,7 +94,7 @@ def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool 
     from mowm.data.calvin import atomic_dir
     from mowm.encoders.text import load_text_embeddings
     from mowm.paths import ckpt_dir, clips_split, model_dir, text_file, tokens_split
-    from mowm.tracking import Tracker
+    from mowm.tracking import record_model
     from mowm.train import TrainConfig, Trainer, seed_everything
     from mowm.train.checkpoint import TRAINER_FILE, write_json_atomic
     from mowm.world_models.latent import LatentWorldModel, write_model_config
@@ -147,13 +147,9 @@ def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool 
         state = json.loads((tmp / TRAINER_FILE).read_text())
         write_json_atomic(tmp / TRAINER_FILE, {**state, "model": str(final / "model.safetensors")})
         write_json_atomic(tmp / METRICS_FILE, metrics)
-    if track and result.run_id is not None:
-        tracker = Tracker(STAGE, uri=params.tracking.uri, experiment=params.tracking.experiment,
-                          run_id=result.run_id)
-        tracker.set_tag("mowm.model", final)
-        for name in (METRICS_FILE, "model_config.json"):
-            tracker.log_artifact(final / name)
-        tracker.finish()
+    if track:
+        record_model(result.run_id, STAGE, params.tracking, final,
+                     (final / METRICS_FILE, final / "model_config.json"))
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
             "train_clips": len(train), "val_clips": len(val),
             "seconds": time.perf_counter() - t0}

@@ -12,7 +12,7 @@ import torch
 from safetensors.torch import load_file
 
 from mowm.config import ROOT
-from mowm.tracking import Tracker, artifact_location, flatten, tracking_uri
+from mowm.tracking import Tracker, artifact_location, flatten, record_model, tracking_uri
 from mowm.train import Trainer, seed_everything
 from mowm.train.checkpoint import MODEL_FILE, TRAINER_FILE, list_checkpoints
 
@@ -107,3 +107,20 @@ def test_tracker_reopens_only_known_runs(uri: str) -> None:
     assert again.resumed and again.run_id == t.run_id
     again.finish()
     assert again.client.get_run(t.run_id).data.metrics == {"a": 1.0, "b": 2.0}
+
+
+def test_record_model_tags_attaches_and_ends_the_run(uri: str, tmp_path: Path) -> None:
+    """The end of a training stage: its run gets the final metrics, the model's path, the
+    artifacts, and ends; an untracked stage (no run id) records nothing."""
+    t = Tracker("stage_y", uri=uri, experiment="mowm-test-3")
+    t.flush()
+    metrics = tmp_path / "metrics.json"
+    metrics.write_text('{"l1": 0.5}')
+    tracking = type("Tracking", (), {"uri": uri, "experiment": "mowm-test-3"})()
+    record_model(t.run_id, "stage_y", tracking, tmp_path / "model", (metrics,),
+                 {"final/l1": 0.5}, step=7)
+    run = t.client.get_run(t.run_id)
+    assert run.info.status == "FINISHED" and run.data.metrics == {"final/l1": 0.5}
+    assert run.data.tags["mowm.model"] == str(tmp_path / "model")
+    assert [a.path for a in t.client.list_artifacts(t.run_id)] == ["metrics.json"]
+    record_model(None, "stage_y", tracking, tmp_path / "model")  # untracked: a no-op

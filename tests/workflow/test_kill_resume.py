@@ -3,10 +3,8 @@ ends with the same tables as the uninterrupted smoke run (issue 6's reliability 
 
 from __future__ import annotations
 
-import difflib
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -15,22 +13,17 @@ from collections.abc import Callable
 from pathlib import Path
 
 import yaml
-from workflow_helpers import ROOT, SMOKE, SMOKE_TIMEOUT_S, SmokeRun, run_snakemake, snakemake_env
+from workflow_helpers import (
+    ROOT,
+    SMOKE,
+    SMOKE_TIMEOUT_S,
+    SmokeRun,
+    assert_same_tables,
+    run_snakemake,
+    snakemake_env,
+)
 
 POLL_S = 0.05
-# what differs between two runs of the same tables: MLflow ids, the tracking store's path
-VOLATILE = (re.compile(r"experiments/\d+/runs/[0-9a-f]{32}"), re.compile(r"`[0-9a-f]{8}`"),
-            re.compile(r"sqlite:///\S+"))
-
-
-def _tables(reports: Path) -> dict[str, str]:
-    out = {}
-    for name in ("table1.md", "table2.md"):
-        text = (reports / name).read_text()
-        for pat in VOLATILE:
-            text = pat.sub("<volatile>", text)
-        out[name] = text
-    return out
 
 
 def _has_chain(path: Path) -> bool:
@@ -96,8 +89,4 @@ def test_killed_main_job_ends_with_the_same_tables(smoke_run: SmokeRun,
     assert proc.returncode == 0, proc.stdout[-6000:]
     log = (wf / "logs" / "train_latent_wm" / f"{profile}.log").read_text()
     assert "resum" in log.lower(), log[-2000:]
-    got, want = _tables(wf / reports), _tables(smoke_run.wf / reports)
-    for name in want:
-        diff = "\n".join(difflib.unified_diff(want[name].splitlines(), got[name].splitlines(),
-                                               "uninterrupted", "killed and rerun", lineterm=""))
-        assert not diff, f"{name}:\n{diff}"
+    assert_same_tables(wf / reports, smoke_run.wf / reports, ("uninterrupted", "killed and rerun"))

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import difflib
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -34,6 +36,9 @@ def run_snakemake(args: list[str], cwd: Path, timeout: float = 120
 
 
 SMOKE = "workflow/params/smoke.yaml"
+# what differs between two runs of the same tables: MLflow ids, the tracking store's path
+VOLATILE = (re.compile(r"experiments/\d+/runs/[0-9a-f]{32}"), re.compile(r"`[0-9a-f]{8}`"),
+            re.compile(r"sqlite:///\S+"))
 SMOKE_TIMEOUT_S = 1800  # about 5 minutes on 2 idle cores; a hang fails instead of blocking CI
 
 
@@ -56,3 +61,24 @@ class SmokeRun:
 
     wf: Path
     proc: subprocess.CompletedProcess[str]
+
+
+def tables(reports: Path) -> dict[str, str]:
+    """``table1.md`` and ``table2.md`` of a reports folder, their :data:`VOLATILE` parts
+    masked."""
+    out = {}
+    for name in ("table1.md", "table2.md"):
+        text = (reports / name).read_text()
+        for pat in VOLATILE:
+            text = pat.sub("<volatile>", text)
+        out[name] = text
+    return out
+
+
+def assert_same_tables(got: Path, want: Path, labels: tuple[str, str]) -> None:
+    """The two reports folders' tables agree (masked); else a unified diff of each."""
+    g, w = tables(got), tables(want)
+    for name in w:
+        diff = "\n".join(difflib.unified_diff(w[name].splitlines(), g[name].splitlines(),
+                                               *labels, lineterm=""))
+        assert not diff, f"{name}:\n{diff}"
