@@ -205,12 +205,16 @@ def collect_rows(params: Params, variants: Sequence[str] | None = None) -> list[
     return rows
 
 
-def git_commit(cwd: str | Path = ".") -> str:
-    """``git rev-parse HEAD`` (``+dirty`` when tracked files differ); ``unknown`` outside git."""
+def git_commit(cwd: str | Path = ".", ignore: tuple[str | Path, ...] = ()) -> str:
+    """``git rev-parse HEAD`` (``+dirty`` when tracked files differ, those below ``ignore``
+    aside: the report's own folder, which the workflow deletes before it renders it anew);
+    ``unknown`` outside git."""
+    excludes = [f":(exclude){Path(p).as_posix()}" for p in ignore]
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True,
                               text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
+                                ".", *excludes],
                                cwd=cwd, capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return "unknown"

@@ -67,7 +67,8 @@ def build_context(params: Params, *, tracking: bool = True) -> dict[str, Any]:
     ablation = [(p, by_variant.get(p.variant)) for p in paper.table2]
     seeds = sorted({len(r.seeds) or 1 for r in rows})
     return {"params": params, "rows": rows, "paper": paper, "ablation": ablation,
-            "runs": runs, "tracking_uri": uri, "client": client, "commit": git_commit(),
+            "runs": runs, "tracking_uri": uri, "client": client,
+            "commit": git_commit(ignore=(report_dir(params),)),
             "chains": sorted({r.num_sequences for r in rows}), "seeds": seeds,
             "reference": next((p for p in paper.table1 if p.method == "MoWM"), None)}
 

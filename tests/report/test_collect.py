@@ -13,6 +13,7 @@ from report_helpers import write_results
 from mowm.config import Params
 from mowm.report.collect import (
     collect_rows,
+    git_commit,
     mean_std,
     standard_error,
     summarize_variant,
@@ -92,3 +93,27 @@ def test_seeds_need_no_chain_file(project, params: Params) -> None:  # noqa: ANN
     (root / "results" / "eval" / "mowm_concat_D" / "results.jsonl").unlink()
     with pytest.raises(FileNotFoundError, match="mowm_concat_D/results.jsonl"):
         collect_rows(params)
+
+
+def test_git_commit_is_dirty_except_below_ignored_folders(tmp_path: Path) -> None:
+    """The commit a report names: ``+dirty`` when a tracked file changed, but not for the
+    report's own folder, which the workflow deletes before rendering it anew."""
+    import subprocess
+
+    def git(*args: str) -> None:
+        subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t.invalid", *args],
+                       cwd=tmp_path, check=True, capture_output=True)
+
+    (tmp_path / "reports").mkdir()
+    (tmp_path / "reports" / "table1.md").write_text("old")
+    (tmp_path / "params.yaml").write_text("a: 1")
+    git("init", "-q")
+    git("add", "-A")
+    git("commit", "-q", "-m", "x")
+    head = git_commit(tmp_path)
+    assert len(head) == 40 and "+" not in head
+    (tmp_path / "reports" / "table1.md").unlink()
+    assert git_commit(tmp_path) == head + "+dirty"
+    assert git_commit(tmp_path, ignore=("reports",)) == head
+    (tmp_path / "params.yaml").write_text("a: 2")
+    assert git_commit(tmp_path, ignore=("reports",)) == head + "+dirty"
