@@ -18,7 +18,8 @@ Training minimises eq. 7, ``L_denoise = E_{a_0, eps, k} || eps - eps_theta(a_k, 
 ``policy.prediction: sample`` the network predicts the clean chunk instead and the loss is
 ``|| a_0 - x_theta(a_k, Phi_final, k) ||^2`` (the same model: eps and a_0 determine each other
 given a_k; Diffusion Policy's and diffusers' ``prediction_type="sample"``), which learns the
-conditioning several times faster on a small budget (see the issue note); sampling runs
+conditioning faster on a short schedule (val action MSE 0.055 vs 0.081 after 1,200 steps of
+the ``none`` variant on the default data); sampling runs
 ``policy.diffusion_steps_sample`` steps of diffusers' ``DDIMScheduler`` (eta = 0, so a seeded
 generator gives the same chunk) or ``DDPMScheduler`` (``policy.sampler``). Actions are in the
 normalised space of :mod:`mowm.policy.normalize` ([-1, 1]; the schedulers clip to it).

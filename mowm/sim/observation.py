@@ -2,9 +2,10 @@
 
 calvin_env's observation carries ``rgb_obs`` for every step, but a planner that executes an
 action chunk reads the image only once per chunk (:mod:`mowm.policy.planner`: every
-``policy.execute_steps`` steps), and the TinyRenderer is most of a step's cost (`mowm bench
-sim`). :class:`LazyImages` is the ``rgb_obs`` mapping: each camera is rendered on first access
-and cached. The image shows the simulation as it was when the observation was made, so reading
+``policy.execute_steps`` steps), and the TinyRenderer is a large part of a step's cost
+(`mowm bench sim`: 398 control steps/s without rendering, 230/s with the 64 px camera).
+:class:`LazyImages` is the ``rgb_obs`` mapping: each camera is rendered on first access and
+cached. The image shows the simulation as it was when the observation was made, so reading
 it after the env has stepped on (or reset) is an error rather than a silently newer frame.
 """
 
