@@ -29,6 +29,7 @@ import numpy as np
 
 from mowm.bench.core import Figure, Rate, benchmark, measure_rate, quiet_stdout
 from mowm.config import Params
+from mowm.sim.observation import rendered
 
 IMAGE_SIZES = (64, 128, 200)
 VISUALS = ("mesh", "collision", "box")
@@ -98,7 +99,7 @@ def _env(params: Params, scene: str, render: bool, **sim: Any) -> Any:
 
 def _step_and_look(env: Any, act: Any) -> None:
     """One control step whose images are read (they are rendered when read)."""
-    dict(env.step(act())[0]["rgb_obs"])
+    rendered(env.step(act())[0])
 
 
 def _control_rate(env: Any, st: Settings, seed: int) -> Rate:
@@ -158,10 +159,7 @@ def _render_figures(env: Any, visual: str, params: Params, st: Settings) -> list
     r = measure_rate(gripper, st.seconds, st.repeats)
     figs.append(r.figure("render", f"gripper camera {s.gripper_image_size}px, robot {visual}",
                          "frames/s", size=s.gripper_image_size, visual=visual))
-    def obs() -> None:  # the images are rendered when read (mowm.sim.observation)
-        dict(env.get_obs()["rgb_obs"])
-
-    r = measure_rate(obs, st.seconds, st.repeats)
+    r = measure_rate(lambda: rendered(env.get_obs()), st.seconds, st.repeats)
     figs.append(r.figure("render", f"obs static {s.image_size}px + gripper "
                          f"{s.gripper_image_size}px, robot {visual}", "obs/s", visual=visual))
     return figs

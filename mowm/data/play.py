@@ -29,6 +29,7 @@ from mowm.provenance import sources_digest
 from mowm.sim.env import EnvConfig, PlayTableEnv
 from mowm.sim.expert import Expert
 from mowm.sim.language import eval_annotation, train_annotation
+from mowm.sim.observation import rendered
 from mowm.sim.sequences import feasible_tasks, next_states, valid_initial_states
 from mowm.sim.states import scene_obs_for_state, symbolic_state
 from mowm.sim.tasks import Tasks
@@ -129,12 +130,6 @@ def clean_action(action: np.ndarray) -> np.ndarray:
     a = np.clip(np.asarray(action, dtype=np.float64).reshape(7), -1.0, 1.0)
     a[6] = 1.0 if a[6] > 0 else -1.0
     return a
-
-
-def rendered(obs: dict) -> dict:
-    """``obs`` with its camera images rendered now: the env renders them when read, before its
-    next step (:mod:`mowm.sim.observation`), and a frame is recorded after that step."""
-    return {**obs, "rgb_obs": dict(obs["rgb_obs"])}
 
 
 def frame_arrays(obs: dict, rel: np.ndarray, absolute: np.ndarray) -> dict[str, np.ndarray]:

@@ -50,4 +50,10 @@ class LazyImages(Mapping[str, np.ndarray]):
         return tuple(self._images)
 
 
-__all__ = ["LazyImages", "StaleObservation"]
+def rendered(obs: Mapping[str, object]) -> dict:
+    """``obs`` with its camera images rendered now (a plain dict), for a caller that keeps an
+    observation past the env's next step (e.g. the data generator records a frame after it)."""
+    return {**obs, "rgb_obs": dict(obs["rgb_obs"])}  # type: ignore[call-overload]
+
+
+__all__ = ["LazyImages", "StaleObservation", "rendered"]

@@ -10,6 +10,7 @@ import pytest
 
 from mowm.config import ROOT, Params, load_params
 from mowm.sim.env import BUTTON_TRIGGER, EnvConfig, PlayTableEnv
+from mowm.sim.observation import rendered
 from mowm.sim.robot import MAX_REL_ORN, MAX_REL_POS
 from mowm.sim.scenes import SCENES
 
@@ -43,12 +44,6 @@ def actions(n: int, seed: int = 0) -> list[np.ndarray]:
         a[6] = 1.0 if (k // 10) % 2 == 0 else -1.0
         out.append(a)
     return out
-
-
-def _read(obs: dict) -> dict:
-    """``obs`` with its images rendered now (they are rendered when read, before the next
-    step: :mod:`mowm.sim.observation`)."""
-    return {**obs, "rgb_obs": dict(obs["rgb_obs"])}
 
 
 # ------------------------------------------------------------------------------ protocol
@@ -127,9 +122,9 @@ def test_deterministic(params: Params) -> None:
     try:
         runs = []
         for e in envs:
-            frames = [_read(e.reset())]
+            frames = [rendered(e.reset())]
             for a in actions(40, seed=3):
-                frames.append(_read(e.step(a)[0]))
+                frames.append(rendered(e.step(a)[0]))
             runs.append(frames)
         moved = np.abs(runs[0][-1]["robot_obs"][:3] - runs[0][0]["robot_obs"][:3]).max()
         assert moved > 0.01  # the sequence really did something
