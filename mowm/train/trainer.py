@@ -150,9 +150,14 @@ def run_fingerprint(cfg: TrainConfig, params: Mapping[str, Any], model: nn.Modul
 
 def supersede(ckpt: Checkpoint, fingerprint: str) -> Path:
     """Move the checkpoints of another run aside (never deleted: renamed to
-    ``<dir>.superseded-<time>``) so this run starts fresh; returns where they went."""
+    ``<dir>.superseded-<time>``, with ``-<n>`` added when that name is taken, e.g. by a second
+    supersede in the same second) so this run starts fresh; returns where they went."""
     src = ckpt.path.parent
-    dst = src.with_name(f"{src.name}.superseded-{time.strftime('%Y%m%dT%H%M%S')}")
+    stem = f"{src.name}.superseded-{time.strftime('%Y%m%dT%H%M%S')}"
+    dst, n = src.with_name(stem), 1
+    while dst.exists():
+        n += 1
+        dst = src.with_name(f"{stem}-{n}")
     src.rename(dst)
     print(f"{src}: checkpoints of another run (fingerprint {ckpt.state.get('fingerprint')}, "
           f"this run {fingerprint}: other settings, model or data) moved to {dst}; starting "

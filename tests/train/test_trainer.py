@@ -102,7 +102,8 @@ def test_checkpoint_round_trip(tmp_path: Path) -> None:
     assert not load_checkpoint(ckpt, model2, opt2, rank=0, world_size=2)  # other world size
 
 
-def test_fit_writes_model_and_prunes_checkpoints(tmp_path: Path) -> None:
+def test_fit_writes_model_and_prunes_checkpoints(tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     trainer, model = fit(tmp_path, steps=8, ckpt_every=3)
     assert [p.name for p in list_checkpoints(tmp_path / "checkpoints")] == [
         "step_00000006", "step_00000008"]  # keep_checkpoints=2, and always the final step
@@ -121,6 +122,13 @@ def test_fit_writes_model_and_prunes_checkpoints(tmp_path: Path) -> None:
         "step_00000006", "step_00000008"]
     assert [p.name for p in list_checkpoints(tmp_path / "checkpoints")] == [
         "step_00000008"]  # the new run's own (its checkpoint_every is the default)
+    # and back within the same second: every old run is kept, under its own name
+    import mowm.train.trainer as trainer_module
+
+    monkeypatch.setattr(trainer_module.time, "strftime", lambda *_: "20261213T000000")
+    fit(tmp_path, steps=8, ckpt_every=3)
+    fit(tmp_path, cfg=TrainConfig(steps=8, batch_size=8, lr=1e-3))
+    assert len(list(tmp_path.glob("checkpoints.superseded-*"))) == 3
 
 
 def test_eval_does_not_change_training(tmp_path: Path) -> None:
