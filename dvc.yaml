@@ -47,6 +47,7 @@ stages:
       - mowm/encoders/embed.py
     params:
       - base.profile
+      - base.threads
       - clips.root
       - text
     outs:
@@ -63,6 +64,7 @@ stages:
     params:
       - base.seed
       - base.profile
+      - base.threads
       - clips.root
       - encoder
       - tokens.grid
@@ -81,6 +83,7 @@ stages:
       - mowm/encoders/cache.py
     params:
       - base.profile
+      - base.threads
       - clips.root
       - encoder.pretrained
       - tokens
@@ -98,6 +101,7 @@ stages:
     params:
       - base.seed
       - base.profile
+      - base.threads
       - clips.root
       - latent_wm
     outs:
@@ -116,6 +120,7 @@ stages:
     params:
       - base.seed
       - base.profile
+      - base.threads
       - clips.root
       - latent_decoder
     outs:
@@ -134,6 +139,7 @@ stages:
     params:
       - base.seed
       - base.profile
+      - base.threads
       - clips.root
       - clips.T
       - tokens.grid
@@ -155,6 +161,7 @@ stages:
     params:
       - base.seed
       - base.profile
+      - base.threads
       - pixel_wm
     outs:
       - ${pixel_wm.viz_out}/${base.profile}
@@ -171,6 +178,7 @@ stages:
     params:
       - base.seed
       - base.profile
+      - base.threads
       - tokens.grid
       - features
     outs:
@@ -193,6 +201,7 @@ stages:
       params:
         - base.seed
         - base.profile
+        - base.threads
         - clips
         - policy
       outs:
@@ -211,6 +220,7 @@ stages:
         - mowm/policy
       params:
         - base.seed
+        - base.threads
         - sim
         - eval.scene
         - eval.chain_length

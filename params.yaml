@@ -3,6 +3,8 @@
 base:
   seed: 0
   profile: default
+  threads: 2               # torch CPU threads of each stage: a param, so Snakemake, DVC and any
+                           # --cores compute the same numbers (null: torch's default)
 
 sim:                       # the pybullet play table
   image_size: 64           # rgb_static is image_size x image_size
@@ -143,6 +145,8 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
   execute_steps: 8         # actions of each sampled chunk executed at rollout (<= chunk)
   eval_every: 400          # validation action error (scene D clips) every this many steps
   eval_clips: 64
+  threads: 1               # train-policy's torch threads (null: base.threads): two variants
+                           # train at once on 2 cores
   steps: 1200
   batch_size: 32
   lr: 0.0003               # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05; 3e-4 for

@@ -1,7 +1,8 @@
 """``mowm <command> --params params.yaml [--params overlay.yaml] ...``: one subcommand per stage.
 
 Each stage module exposes ``register(subparsers)`` that adds its subcommand with a ``func``;
-the function receives the parsed arguments and the loaded :class:`~mowm.config.Params`.
+the function receives the parsed arguments and the loaded :class:`~mowm.config.Params`. A stage
+command runs with ``base.threads`` torch threads (``train-policy``: ``policy.threads``).
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ COMMAND_MODULES = (
     "mowm.bench",
     "mowm.ui",
 )
+# commands that keep torch's default threads: bench measures what OMP_NUM_THREADS gives it
+UNPINNED = ("bench", "ui")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,6 +56,14 @@ def add_params_arg(p: argparse.ArgumentParser) -> None:
                    help="params.yaml, then overlays (default: params.yaml)")
 
 
+def pin_threads(threads: int | None) -> None:
+    """Run torch ops of this process on ``threads`` CPU threads (None: torch's default)."""
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -60,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     except ParamsError as e:
         print(f"mowm: error: {e}", file=sys.stderr)
         return 2
+    if args.command not in UNPINNED:
+        pin_threads(params.base.threads)
     try:
         return int(args.func(args, params) or 0)
     except (ValueError, FileNotFoundError, KeyError) as e:

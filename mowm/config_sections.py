@@ -17,6 +17,15 @@ class ParamsError(ValueError):
 class BaseConfig:
     seed: int = 0
     profile: str = "default"
+    # torch CPU threads of every stage command (`mowm <stage>`; not bench or ui). Float sums
+    # depend on the thread count at rounding level, and a rollout can amplify that, so the
+    # count is a param (the same numbers under Snakemake, DVC and any --cores) and not what the
+    # engine happens to give; None: leave torch's default (OMP_NUM_THREADS or the core count).
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.threads is not None and self.threads < 1:
+            raise ParamsError(f"base.threads: {self.threads} must be >= 1 (or null)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -275,6 +284,8 @@ class PolicyConfig(TrainSection):
     execute_steps: int = 8  # actions of each sampled chunk executed at rollout
     eval_every: int = 200  # validation action error every this many steps (0: at the end only)
     eval_clips: int = 64  # validation clips (scene D) of that error
+    threads: int | None = None  # torch threads of train-policy (None: base.threads); 1 lets
+    # Snakemake train two variants at once on 2 cores
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -289,6 +300,8 @@ class PolicyConfig(TrainSection):
                               f"({self.diffusion_steps_train})")
         if self.sampler not in ("ddim", "ddpm"):
             raise ParamsError(f"policy.sampler: {self.sampler!r} is not ddim|ddpm")
+        if self.threads is not None and self.threads < 1:
+            raise ParamsError(f"policy.threads: {self.threads} must be >= 1 (or null)")
         if self.prediction not in ("epsilon", "sample"):
             raise ParamsError(f"policy.prediction: {self.prediction!r} is not epsilon|sample")
         if self.execute_steps < 1:

@@ -38,7 +38,7 @@ class TrainConfig:
 
     #: fields that may change between a killed run and its resume
     RESUME_FREE: ClassVar[tuple[str, ...]] = ("checkpoint_every", "keep_checkpoints",
-                                              "log_every", "num_workers")
+                                              "log_every", "num_workers", "threads")
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "checkpoint_every", "log_every"):

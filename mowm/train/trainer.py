@@ -278,6 +278,7 @@ class Trainer:
                           run_id=run_id, tags={"mowm.world_size": str(info.world_size),
                                                "mowm.device": info.device.type})
         tracker.log_params({"train": dataclasses.asdict(self.config), **self.params})
+        tracker.set_tag("mowm.threads", torch.get_num_threads())  # the CPU threads of its sums
         if resumed_from is not None:
             tracker.set_tag("mowm.resumed_from", resumed_from.path)
         return tracker

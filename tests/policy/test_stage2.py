@@ -107,3 +107,47 @@ def test_train_policy_then_plan_in_the_play_table(stage2: Params, variant: str,
         assert not planner.queue
     finally:
         env.close()
+
+
+
+def test_cli_trains_on_policy_threads_whatever_the_engine_gives(stage2: Params, tmp_path,
+                                                                monkeypatch) -> None:
+    """``mowm train-policy`` pins torch to ``policy.threads`` (1), so a run under an engine that
+    exports OMP_NUM_THREADS=3 (DVC exports none) trains the weights of a 1-thread run."""
+    import dataclasses
+    import os
+    import subprocess
+    import sys
+
+    from mlflow import MlflowClient
+    from safetensors.torch import load_file
+
+    from mowm.policy.features import cache_features, features_dir
+    from mowm.policy.train import train_policy
+
+    if not (features_dir(stage2, "training") / "meta.json").is_file():
+        cache_features(stage2, progress=False)
+    assert stage2.policy.threads == 1 and torch.get_num_threads() == 1  # the tests' (conftest)
+    monkeypatch.chdir(tmp_path)
+    ours = dataclasses.replace(stage2, policy=dataclasses.replace(
+        stage2.policy, out=str(tmp_path / "ours")))
+    s = train_policy(ours, "none", progress=False, track=False)
+
+    overlay = tmp_path / "theirs.yaml"  # the stage2 overlay, the policy written elsewhere
+    doc = (Path(stage2.policy.out).parent / "o.yaml").read_text()
+    overlay.write_text(doc.replace(stage2.policy.out, str(tmp_path / "theirs")))
+    (tmp_path / "cli").mkdir()
+    files = [ROOT / "params.yaml", ROOT / "workflow/params/smoke.yaml", overlay]
+    subprocess.run([sys.executable, "-m", "mowm.cli", "train-policy", "--variant", "none",
+                    "--no-progress", *[a for f in files for a in ("--params", str(f))]],
+                   cwd=tmp_path / "cli", env={**os.environ, "OMP_NUM_THREADS": "3"},
+                   check=True, capture_output=True)
+
+    a = load_file(str(s["out"] / "model.safetensors"))
+    b = load_file(str(tmp_path / "theirs" / "smoke" / "none" / "model.safetensors"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    client = MlflowClient(stage2.tracking.uri)
+    latest = client.search_runs([client.get_experiment_by_name("mowm").experiment_id],
+                                "tags.`mowm.stage` = 'train_policy_none'",
+                                order_by=["attributes.start_time DESC"], max_results=1)[0]
+    assert latest.data.tags["mowm.threads"] == "1"

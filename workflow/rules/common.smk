@@ -13,6 +13,11 @@ STAGE_PARAMS = {
 }
 
 
+# a rule's scheduled cores: the torch threads its command pins (base.threads, a param so that
+# the numbers do not depend on --cores or the engine; null: every core of the run)
+THREADS = config["base"].get("threads") or workflow.cores
+
+
 def param_values(stage):
     """{key: value} of the params keys that ``stage`` reads, from the merged config."""
     values = {}

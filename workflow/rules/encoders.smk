@@ -49,7 +49,7 @@ if not config["encoder"]["pretrained"]:
             f"benchmarks/pretrain_encoder/{PROFILE}.tsv"
         conda:
             "../envs/mowm.yaml"
-        threads: workflow.cores
+        threads: THREADS
         shell:
             "mowm pretrain-encoder --no-progress {params.params} > {log} 2>&1"
 
@@ -70,6 +70,6 @@ rule cache_tokens:
         f"benchmarks/cache_tokens/{PROFILE}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: workflow.cores
+    threads: THREADS
     shell:
         "mowm cache-tokens --no-progress {params.params} > {log} 2>&1"

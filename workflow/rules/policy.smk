@@ -33,7 +33,7 @@ rule cache_features:
         f"benchmarks/cache_features/{PROFILE}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: workflow.cores
+    threads: THREADS
     shell:
         "mowm cache-features --no-progress {params.params} > {log} 2>&1"
 
@@ -54,7 +54,7 @@ rule train_policy:
         f"benchmarks/train_policy/{PROFILE}_{{variant}}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: 1
+    threads: config["policy"].get("threads") or THREADS
     shell:
         "mowm train-policy --variant {wildcards.variant} --no-progress {params.params}"
         " > {log} 2>&1"

@@ -25,7 +25,7 @@ rule train_latent_wm:
         f"benchmarks/train_latent_wm/{PROFILE}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: workflow.cores
+    threads: THREADS
     shell:
         "mowm train-latent-wm --no-progress {params.params} > {log} 2>&1"
 
@@ -50,7 +50,7 @@ rule train_latent_decoder:
         f"benchmarks/train_latent_decoder/{PROFILE}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: workflow.cores
+    threads: THREADS
     shell:
         "mowm train-latent-decoder --no-progress {params.params} > {log} 2>&1"
 
@@ -77,7 +77,7 @@ rule train_pixel_wm:
         f"benchmarks/train_pixel_wm/{PROFILE}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: workflow.cores
+    threads: THREADS
     shell:
         "mowm train-pixel-wm --no-progress {params.params} > {log} 2>&1"
 
@@ -99,6 +99,6 @@ rule visualize_pixel_wm:
         f"benchmarks/visualize_pixel_wm/{PROFILE}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: workflow.cores
+    threads: THREADS
     shell:
         "mowm visualize-pixel-wm --no-progress {params.params} > {log} 2>&1"

@@ -9,6 +9,7 @@ properties:
     properties:
       seed: {type: integer, minimum: 0}
       profile: {type: string, enum: [default, smoke, paper]}
+      threads: {type: [integer, "null"], minimum: 1}
   sim:
     type: object
     additionalProperties: false
@@ -200,6 +201,7 @@ properties:
       execute_steps: {type: integer, minimum: 1}
       eval_every: {type: integer, minimum: 0}
       eval_clips: {type: integer, minimum: 1}
+      threads: {type: [integer, "null"], minimum: 1}
   pixel_wm:
     type: object
     additionalProperties: false
