@@ -56,7 +56,7 @@ def _run_pool(spec: WorkerSpec, chains: Sequence[Chain], todo: Sequence[int], wo
     import torch
 
     ctx = multiprocessing.get_context(MP_CONTEXT)
-    threads = max(1, torch.get_num_threads() // workers)  # the cores this process was given
+    threads = max(1, torch.get_num_threads() // workers)  # of base.threads (the CLI pins it)
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker,
                              initargs=(spec, threads))
     error: BaseException | None = None

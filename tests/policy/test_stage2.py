@@ -109,7 +109,6 @@ def test_train_policy_then_plan_in_the_play_table(stage2: Params, variant: str,
         env.close()
 
 
-
 def test_cli_trains_on_policy_threads_whatever_the_engine_gives(stage2: Params, tmp_path,
                                                                 monkeypatch) -> None:
     """``mowm train-policy`` pins torch to ``policy.threads`` (1), so a run under an engine that
