@@ -88,6 +88,7 @@ pretrain_encoder:          # `mowm pretrain-encoder`: JEPA objective on the trai
   ema_end: 1.0
   probe_frames: 2000
   probe_ridge: 1.0
+  probe_random_seeds: 5     # random inits the probe compares with (seeds base.seed, +1, ...)
 
 tokens:                    # `mowm cache-tokens`: frozen encoder tokens of every clip frame
   root: data/tokens

@@ -210,6 +210,7 @@ class PretrainEncoderConfig(TrainSection):
     ema_end: float = 1.0
     probe_frames: int = 2000  # frames of the linear probe (split 80/20 train/held-out)
     probe_ridge: float = 1.0
+    probe_random_seeds: int = 5  # random inits of the probe's baseline: seeds base.seed + i
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -217,6 +218,9 @@ class PretrainEncoderConfig(TrainSection):
             raise ParamsError(f"pretrain_encoder.mask_ratio: {self.mask_ratio} not in (0, 1)")
         if not 0.0 <= self.ema_start <= self.ema_end <= 1.0:
             raise ParamsError("pretrain_encoder.ema_start/ema_end: need 0 <= start <= end <= 1")
+        if self.probe_random_seeds < 1:
+            raise ParamsError(f"pretrain_encoder.probe_random_seeds: {self.probe_random_seeds} "
+                              "< 1")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -8,10 +8,13 @@ validation-split frames with fixed masks. Then it writes ``<model_dir>/`` (=
 * ``encoder/``: a ``VJEPA2Model`` ``save_pretrained`` dir holding the EMA target encoder (as
   V-JEPA releases and evaluates its encoders) and the predictor, what ``cache_tokens`` loads;
 * ``probe.json``: held-out R^2 of a linear probe from the frozen pooled tokens to ``scene_obs``
-  (:mod:`mowm.encoders.probe`) for the pre-trained encoder and for a randomly initialised one
-  of the same config (the pre-training's own seed-``base.seed`` initialisation), so the gain
-  of pre-training is measured; both are logged to the stage's MLflow run as
-  ``probe/r2_pretrained`` and ``probe/r2_random``;
+  (:mod:`mowm.encoders.probe`) for the pre-trained encoder (``pretrained``) and for randomly
+  initialised ones of the same config: ``random`` is the pre-training's own seed-``base.seed``
+  initialisation, ``random_seeds`` the ``probe_random_seeds`` inits of seeds ``base.seed + i``
+  (R^2 of each, mean and std), since one draw is a noisy baseline (on the default profile the
+  spread over 10 inits is 0.407 to 0.422). Logged to the stage's MLflow run as
+  ``probe/r2_pretrained``, ``probe/r2_random``, ``probe/r2_random_mean``,
+  ``probe/r2_random_std`` and ``probe/r2_gain`` (pre-trained minus the random mean);
 * the trainer's ``model.safetensors`` (the whole JEPA module) and ``trainer_state.json``.
 
 Everything is written into a temp sibling directory renamed into place at the end, so a failure
@@ -54,9 +57,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace, params: Params) -> int:
     """CLI entry: pre-train, probe, print the summary; 0 on success."""
     summary = pretrain_encoder(params, progress=not args.no_progress)
-    pre, rnd = summary["probe"]["pretrained"]["r2"], summary["probe"]["random"]["r2"]
+    probe = summary["probe"]
+    pre, rnd, many = probe["pretrained"]["r2"], probe["random"]["r2"], probe["random_seeds"]
     print(f"pretrain-encoder: {summary['steps']} steps, final loss {summary['loss']:.4f}; "
-          f"probe R^2 to scene_obs (held out): pre-trained {pre:.3f}, random init {rnd:.3f}")
+          f"probe R^2 to scene_obs (held out): pre-trained {pre:.3f}, random init {rnd:.3f} "
+          f"({many['mean']:.3f} +- {many['std']:.3f} over {len(many['seeds'])} inits)")
     print(f"pretrain-encoder: wrote {summary['model_dir']}")
     return 0
 
@@ -136,8 +141,10 @@ def make_eval_fn(frames: Any, batch_size: int, seed: int) -> Any:
 
 # ----------------------------------------------------------------------------- probe
 def run_probe(params: Params, encoder_path: Path, ds: FrameDataset) -> dict[str, Any]:
-    """Linear probe of the saved encoder and of a seed-``base.seed`` random init of the same
-    config, on ``pretrain_encoder.probe_frames`` frames of ``ds`` spread over the split."""
+    """Linear probe of the saved encoder and of ``probe_random_seeds`` random inits of the same
+    config (seeds ``base.seed + i``; the first is the pre-training's own init), on
+    ``pretrain_encoder.probe_frames`` frames of ``ds`` spread over the split."""
+    import numpy as np
     import torch
     from transformers import VJEPA2Model
 
@@ -148,13 +155,24 @@ def run_probe(params: Params, encoder_path: Path, ds: FrameDataset) -> dict[str,
     rows = probe_rows(len(ds), sec.probe_frames)
     frames, targets = ds.frames[rows], ds.scene_obs[rows]
     pretrained = load_encoder(encoder_path)
-    torch.manual_seed(params.base.seed)
-    random_init = VJEPA2Model(pretrained.config).eval()
     out: dict[str, Any] = {"split": ds.path.name, "frames": len(rows), "grid": grid,
                            "target": "scene_obs", "encoder_hash": encoder_hash(encoder_path)}
-    for name, model in (("pretrained", pretrained), ("random", random_init)):
+
+    def score(model: VJEPA2Model) -> dict[str, Any]:
         feats = token_features(model, frames, grid)
-        out[name] = probe_r2(feats, targets, ridge=sec.probe_ridge).as_dict()
+        return probe_r2(feats, targets, ridge=sec.probe_ridge).as_dict()
+
+    out["pretrained"] = score(pretrained)
+    seeds = [params.base.seed + i for i in range(sec.probe_random_seeds)]
+    r2s = []
+    for seed in seeds:
+        torch.manual_seed(seed)
+        result = score(VJEPA2Model(pretrained.config).eval())
+        if seed == params.base.seed:
+            out["random"] = result
+        r2s.append(result["r2"])
+    out["random_seeds"] = {"seeds": seeds, "r2": r2s, "mean": float(np.mean(r2s)),
+                           "std": float(np.std(r2s, ddof=1)) if len(r2s) > 1 else 0.0}
     return out
 
 
@@ -242,10 +260,13 @@ def pretrain_encoder(params: Params, *, progress: bool = True,
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     if track:
-        pre, rnd = summary["pretrained"]["r2"], summary["random"]["r2"]
+        pre, many = summary["pretrained"]["r2"], summary["random_seeds"]
         record_model(result.run_id, STAGE, params.tracking, final / ENCODER_DIR,
                      (final / PROBE_FILE,), {"probe/r2_pretrained": pre,
-                                             "probe/r2_random": rnd, "probe/r2_gain": pre - rnd},
+                                             "probe/r2_random": summary["random"]["r2"],
+                                             "probe/r2_random_mean": many["mean"],
+                                             "probe/r2_random_std": many["std"],
+                                             "probe/r2_gain": pre - many["mean"]},
                      result.step)
     return {"probe": summary, "steps": result.step, "loss": result.loss,
             "model_dir": str(final), "run_id": result.run_id}

@@ -37,8 +37,12 @@ class TrainConfig:
     num_workers: int = 0
 
     #: fields that may change between a killed run and its resume
+    # settings that do not change the trained weights: a change resumes the same run (the
+    # probe_* keys of pretrain_encoder only score the result)
     RESUME_FREE: ClassVar[tuple[str, ...]] = ("checkpoint_every", "keep_checkpoints",
-                                              "log_every", "num_workers", "threads")
+                                              "log_every", "num_workers", "threads",
+                                              "probe_frames", "probe_ridge",
+                                              "probe_random_seeds")
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "checkpoint_every", "log_every"):

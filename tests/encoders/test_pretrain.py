@@ -67,6 +67,13 @@ def test_cli_writes_encoder_probe_and_mlflow(tmp_path: Path, tiny_clips: Path,
     m = run.data.metrics
     assert m["probe/r2_pretrained"] == pytest.approx(probe["pretrained"]["r2"])
     assert m["probe/r2_random"] == pytest.approx(probe["random"]["r2"])
+    many = probe["random_seeds"]  # smoke: 2 inits, the first the pre-training's own
+    assert many["seeds"] == [params.base.seed, params.base.seed + 1]
+    assert many["r2"][0] == probe["random"]["r2"] and many["r2"][0] != many["r2"][1]
+    assert many["mean"] == pytest.approx(sum(many["r2"]) / 2)
+    assert many["std"] == pytest.approx(abs(many["r2"][0] - many["r2"][1]) / 2 ** 0.5)
+    assert m["probe/r2_random_mean"] == pytest.approx(many["mean"])
+    assert m["probe/r2_gain"] == pytest.approx(probe["pretrained"]["r2"] - many["mean"])
     assert len(client.get_metric_history(run.info.run_id, "train/loss")) == steps
     assert "val/loss" in m and run.data.params["encoder.hidden_size"] == "48"
 

@@ -37,6 +37,7 @@ pretrain_encoder:
   checkpoint_every: 3
   log_every: 2
   probe_frames: 40
+  probe_random_seeds: 2
 tokens:
   grid: 2
 latent_wm:

@@ -116,6 +116,7 @@ properties:
       ema_end: {type: number, minimum: 0, maximum: 1}
       probe_frames: {type: integer, minimum: 10}
       probe_ridge: {type: number, minimum: 0}
+      probe_random_seeds: {type: integer, minimum: 1}
   tokens:
     type: object
     additionalProperties: false
