@@ -36,9 +36,8 @@ class TrainConfig:
     log_every: int = 10
     num_workers: int = 0
 
-    #: fields that may change between a killed run and its resume
-    # settings that do not change the trained weights: a change resumes the same run (the
-    # probe_* keys of pretrain_encoder only score the result)
+    #: fields that may change between a killed run and its resume: they do not change the
+    #: trained weights (pretrain_encoder's probe_* keys only score the result)
     RESUME_FREE: ClassVar[tuple[str, ...]] = ("checkpoint_every", "keep_checkpoints",
                                               "log_every", "num_workers", "threads",
                                               "probe_frames", "probe_ridge",

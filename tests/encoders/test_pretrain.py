@@ -78,6 +78,25 @@ def test_cli_writes_encoder_probe_and_mlflow(tmp_path: Path, tiny_clips: Path,
     assert "val/loss" in m and run.data.params["encoder.hidden_size"] == "48"
 
 
+def test_probe_settings_rescore_without_retraining(tmp_path: Path, tiny_clips: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """A change of the probe's settings resumes the finished run (no retraining, no checkpoints
+    moved aside) and rescores; a training setting starts a fresh run."""
+    monkeypatch.chdir(tmp_path)
+    assert main(_argv(_overlay(tmp_path, tiny_clips))) == 0
+    out = tmp_path / "models" / "smoke"
+    weights = (out / "model.safetensors").read_bytes()
+    ckpts = tmp_path / "checkpoints" / "pretrain_encoder"
+    extra = "pretrain_encoder: {out: %s, probe_random_seeds: 3}\n" % (tmp_path / "models")
+    assert main(_argv(_overlay(tmp_path, tiny_clips, extra))) == 0
+    assert [p.name for p in ckpts.iterdir()] == ["smoke"]
+    assert (out / "model.safetensors").read_bytes() == weights
+    assert len(json.loads((out / "probe.json").read_text())["random_seeds"]["r2"]) == 3
+    extra = "pretrain_encoder: {out: %s, mask_ratio: 0.5}\n" % (tmp_path / "models")
+    assert main(_argv(_overlay(tmp_path, tiny_clips, extra))) == 0
+    assert sorted(p.name for p in ckpts.iterdir())[1].startswith("smoke.superseded-")
+
+
 def test_failure_leaves_no_output_dir(tmp_path: Path, tiny_clips: Path,
                                       monkeypatch: pytest.MonkeyPatch) -> None:
     import mowm.encoders.pretrain as stage
