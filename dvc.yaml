@@ -65,6 +65,7 @@ stages:
       - base.seed
       - base.profile
       - base.threads
+      - base.precision
       - clips.root
       - encoder
       - tokens.grid
@@ -84,6 +85,7 @@ stages:
     params:
       - base.profile
       - base.threads
+      - base.precision
       - clips.root
       - encoder.pretrained
       - tokens
@@ -102,6 +104,7 @@ stages:
       - base.seed
       - base.profile
       - base.threads
+      - base.precision
       - clips.root
       - latent_wm
     outs:
@@ -121,6 +124,7 @@ stages:
       - base.seed
       - base.profile
       - base.threads
+      - base.precision
       - clips.root
       - latent_decoder
     outs:
@@ -140,6 +144,7 @@ stages:
       - base.seed
       - base.profile
       - base.threads
+      - base.precision
       - clips.root
       - clips.T
       - tokens.grid
@@ -162,6 +167,7 @@ stages:
       - base.seed
       - base.profile
       - base.threads
+      - base.precision
       - pixel_wm
     outs:
       - ${pixel_wm.viz_out}/${base.profile}
@@ -179,6 +185,7 @@ stages:
       - base.seed
       - base.profile
       - base.threads
+      - base.precision
       - tokens.grid
       - features
     outs:
@@ -202,6 +209,7 @@ stages:
         - base.seed
         - base.profile
         - base.threads
+        - base.precision
         - clips
         - policy
       outs:
@@ -221,6 +229,9 @@ stages:
       params:
         - base.seed
         - base.threads
+        - base.precision
+        - features.precision
+        - policy.precision
         - sim
         - eval.scene
         - eval.chain_length

@@ -5,6 +5,9 @@ base:
   profile: default
   threads: 2               # torch CPU threads of each stage: a param, so Snakemake, DVC and any
                            # --cores compute the same numbers (null: torch's default)
+  precision: fp32          # fp32 | bf16: autocast on the CPU's AMX units with fp32 master weights
+                           # and optimizer state (mowm.train.precision); each model stage and the
+                           # two caches may override it with their own `precision` key
 
 sim:                       # the pybullet play table
   image_size: 64           # rgb_static is image_size x image_size

@@ -13,6 +13,15 @@ class ParamsError(ValueError):
     """A params file is missing, unreadable, or has an unknown or mistyped key."""
 
 
+PRECISIONS = ("fp32", "bf16")
+
+
+def _check_precision(value: str | None, key: str, allow_none: bool = True) -> None:
+    if (value is None and not allow_none) or (value is not None and value not in PRECISIONS):
+        raise ParamsError(f"{key}: {value!r} is not one of {'|'.join(PRECISIONS)}"
+                          + (" (or null: base.precision)" if allow_none else ""))
+
+
 @dataclass(frozen=True, kw_only=True)
 class BaseConfig:
     seed: int = 0
@@ -22,10 +31,14 @@ class BaseConfig:
     # count is a param (the same numbers under Snakemake, DVC and any --cores) and not what the
     # engine happens to give; None: leave torch's default (OMP_NUM_THREADS or the core count).
     threads: int | None = None
+    # numeric precision of every training step and inference pass (fp32 | bf16 autocast with
+    # fp32 master weights, :mod:`mowm.train.precision`); a stage's own ``precision`` overrides
+    precision: str = "fp32"
 
     def __post_init__(self) -> None:
         if self.threads is not None and self.threads < 1:
             raise ParamsError(f"base.threads: {self.threads} must be >= 1 (or null)")
+        _check_precision(self.precision, "base.precision", allow_none=False)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -156,8 +169,10 @@ class TrainSection:
     log_every: int = 10
     num_workers: int = 0
     out: str = "models"  # the stage's model goes to <out>/<base.profile>/
+    precision: str | None = None  # fp32 | bf16 | None: base.precision
 
     def __post_init__(self) -> None:
+        _check_precision(self.precision, f"{type(self).__name__}.precision")
         if self.steps < 1 or self.batch_size < 1:
             raise ParamsError(f"{type(self).__name__}: steps and batch_size must be >= 1")
         if not 0 <= self.warmup <= self.steps:
@@ -234,6 +249,10 @@ class TokensConfig:
     root: str = "data/tokens"  # <root>/<base.profile>/<split>/
     grid: int | None = 4
     batch_size: int = 64
+    precision: str | None = None  # the encoder pass: fp32 | bf16 | None: base.precision
+
+    def __post_init__(self) -> None:
+        _check_precision(self.precision, "tokens.precision")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -376,9 +395,15 @@ class FeaturesConfig:
 
     root: str = "data/features"  # <root>/<base.profile>/<split>/
     batch_size: int = 32
+    # the world models' passes, here and in the planner (the same numbers at training and at
+    # rollout): fp32 | bf16 | None: base.precision
+    precision: str | None = None
+
+    def __post_init__(self) -> None:
+        _check_precision(self.precision, "features.precision")
 
 
-__all__ = ["ParamsError", "BaseConfig", "SimConfig", "DataConfig", "EvalConfig", "RolloutConfig",
+__all__ = ["PRECISIONS", "ParamsError", "BaseConfig", "SimConfig", "DataConfig", "EvalConfig", "RolloutConfig",
            "SimReportConfig", "ClipsConfig", "TrackingConfig", "TrainSection", "TextConfig",
            "EncoderConfig", "PretrainEncoderConfig", "TokensConfig", "LatentWMConfig",
            "LatentDecoderConfig", "PolicyConfig", "PixelWMConfig", "FeaturesConfig"]

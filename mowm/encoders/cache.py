@@ -1,7 +1,8 @@
 """The token cache: frozen V-JEPA 2 tokens s_i [N_s, D] of every clip frame (paper 3.1).
 
 ``mowm cache-tokens`` encodes the frame store of each clip split once with the frozen encoder
-(:func:`mowm.encoders.vjepa.encode_frames`, pooled to ``tokens.grid``) and writes
+(:func:`mowm.encoders.vjepa.encode_frames`, pooled to ``tokens.grid``, in ``tokens.precision``
+else ``base.precision``) and writes
 ``<tokens.root>/<profile>/<split>/tokens.npy``: float16 [F, N_s, D], rows aligned with the
 clips' ``frames.npy`` (so a clip's ``frame_rows`` index both), memory-mapped on read.
 ``meta.json`` records the encoder's hash; :class:`TokenCache` refuses a cache whose hash is
@@ -108,20 +109,28 @@ def cache_tokens(params: Params, *, progress: bool = True) -> dict[str, Any]:
     from mowm.data.clips import ClipDataset
     from mowm.encoders.vjepa import encode_frames, encoder_hash, load_encoder, native_grid
     from mowm.paths import SPLITS, clips_split, encoder_dir, tokens_root
+    from mowm.train.precision import precision, stage_precision
 
     enc_dir = encoder_dir(params)
     model = load_encoder(enc_dir)
     digest = encoder_hash(enc_dir)
     grid = params.tokens.grid or native_grid(model)
-    summary: dict[str, Any] = {"encoder": str(enc_dir), "encoder_hash": digest, "splits": {}}
+    kind = stage_precision(params.base, params.tokens)
+
+    def encode(x: Any) -> Any:
+        with precision(kind):
+            return encode_frames(model, x, params.tokens.grid).float()
+
+    summary: dict[str, Any] = {"encoder": str(enc_dir), "encoder_hash": digest,
+                               "precision": kind, "splits": {}}
     with atomic_dir(tokens_root(params), overwrite=True) as tmp:
         for split in SPLITS:
             ds = ClipDataset(clips_split(params, split))
             t0 = time.perf_counter()
-            n_s = write_split(tmp / split, ds.frames,
-                              lambda x: encode_frames(model, x, params.tokens.grid), grid=grid,
+            n_s = write_split(tmp / split, ds.frames, encode, grid=grid,
                               encoder_hash=digest, batch_size=params.tokens.batch_size,
-                              info={"encoder_dir": str(enc_dir), "clips": str(ds.path)},
+                              info={"encoder_dir": str(enc_dir), "clips": str(ds.path),
+                                    "precision": kind},
                               progress=progress)
             dt = time.perf_counter() - t0
             summary["splits"][split] = {"frames": len(ds.frames), "n_tokens": n_s,

@@ -245,7 +245,7 @@ def pretrain_encoder(params: Params, *, progress: bool = True,
     try:
         logged = {k: asdict(getattr(params, k))
                   for k in ("base", "clips", "encoder", "pretrain_encoder", "tokens")}
-        trainer = Trainer(model, train, jepa_loss, TrainConfig.from_section(sec, seed=seed), tmp,
+        trainer = Trainer(model, train, jepa_loss, TrainConfig.for_stage(sec, params.base), tmp,
                           stage=STAGE, ckpt_dir=ckpt_dir(STAGE, params),
                           eval_fn=make_eval_fn(val_frames, sec.batch_size, seed),
                           eval_every=sec.checkpoint_every, params=logged,

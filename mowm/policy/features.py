@@ -10,6 +10,10 @@ and the latent world model F) frozen, and computes for frames [B, 3, H, W] in [0
   cache (batches) and a rollout (one frame) compute the same numbers;
 * ``phi_latent`` [B, T, N_s, C_latent]: F's autoregressive rollout ``predict(E(x_0), c)``.
 
+Both run in ``features.precision`` (else ``base.precision``; :mod:`mowm.train.precision`) and
+come out fp32. The precision is part of :attr:`WorldModels.hashes`, so a policy trained on a
+cache of one precision refuses a planner that computes the features in another.
+
 ``mowm cache-features`` stores both for every clip of both splits as fp16 memmaps in
 ``<features.root>/<profile>/<split>/`` (rows = clip index), with the hashes of the models
 that made them; :class:`FeatureCache` refuses features of other models.
@@ -60,9 +64,12 @@ class WorldModels:
         from mowm.encoders.text import load_text_embeddings
         from mowm.paths import encoder_dir, model_dir, text_file
 
+        from mowm.train.precision import stage_precision
+
         self.params, self.streams, self.device = params, tuple(streams), device
+        self.precision = stage_precision(params.base, params.features)
         self.text = load_text_embeddings(text_file(params))
-        self.hashes: dict[str, str] = {}
+        self.hashes: dict[str, str] = {"precision": self.precision}
         self.pixel = self.encoder = self.latent = None
         if "phi_pixel" in self.streams:
             from mowm.world_models.pixel import load_pixel_wm
@@ -93,17 +100,19 @@ class WorldModels:
     def features(self, frame: torch.Tensor, instructions: list[str]) -> dict[str, torch.Tensor]:
         """The streams of ``frame`` [B, 3, H, W] in [0, 1] under ``instructions`` (see module)."""
         from mowm.encoders.vjepa import encode_frames
+        from mowm.train.precision import precision
 
         frame = frame.to(self.device)
         text, mask, _ = self.text_inputs(instructions)
         out: dict[str, torch.Tensor] = {}
-        if self.pixel is not None:
-            gen = torch.Generator(self.device).manual_seed(self.params.base.seed)
-            out["phi_pixel"] = self.pixel.features(frame, text, mask, gen, shared_noise=True)
-        if self.latent is not None:
-            tok = encode_frames(self.encoder, frame, self.params.tokens.grid)
-            out["phi_latent"] = self.latent.predict(tok, text, mask)
-        return out
+        with precision(self.precision, self.device):
+            if self.pixel is not None:
+                gen = torch.Generator(self.device).manual_seed(self.params.base.seed)
+                out["phi_pixel"] = self.pixel.features(frame, text, mask, gen, shared_noise=True)
+            if self.latent is not None:
+                tok = encode_frames(self.encoder, frame, self.params.tokens.grid)
+                out["phi_latent"] = self.latent.predict(tok, text, mask)
+        return {k: v.float() for k, v in out.items()}
 
 
 class FeatureCache:

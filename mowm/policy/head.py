@@ -136,7 +136,7 @@ class DiffusionHead(nn.Module):
                           generator=generator, device=dev)
         noisy = self.noise_scheduler.add_noise(actions, noise, k)
         target = actions if self.cfg.prediction == "sample" else noise
-        return F.mse_loss(self.denoise(noisy, k, self.encode_condition(cond)), target)
+        return F.mse_loss(self.denoise(noisy, k, self.encode_condition(cond)).float(), target)
 
     @torch.no_grad()
     def sample(self, cond: HeadCondition, generator: torch.Generator | None = None
@@ -145,11 +145,14 @@ class DiffusionHead(nn.Module):
         from Gaussian noise (deterministic for a seeded ``generator``)."""
         memory = self.encode_condition(cond)
         b, dev = cond.batch_size, memory.device
+        # the chunk stays fp32 through the sampler's steps under bf16 autocast (the denoiser's
+        # matmuls run in bf16)
+        dtype = torch.promote_types(memory.dtype, torch.float32)
         a = torch.randn((b, self.chunk, self.action_dim), generator=generator, device=dev,
-                        dtype=memory.dtype)
+                        dtype=dtype)
         self.sampler.set_timesteps(self.cfg.diffusion_steps_sample, device=dev)
         for t in self.sampler.timesteps:
-            eps = self.denoise(a, t.expand(b).to(dev), memory)
+            eps = self.denoise(a, t.expand(b).to(dev), memory).to(dtype)
             a = self.sampler.step(eps, t, a, generator=generator).prev_sample
         return a
 

@@ -5,6 +5,8 @@ does) and the instruction go once through the frozen world models a variant need
 (:class:`~mowm.policy.features.WorldModels`: the same single-pass, fixed-noise features as the
 cache the policy trained on), the policy samples an action chunk (DDIM), and the first
 ``policy.execute_steps`` actions are executed, the gripper snapped to CALVIN's exact +-1.
+The world models run in ``features.precision`` (as the cache did), the policy in
+``policy.precision`` (as it trained; each falls back on ``base.precision``).
 The sampler's noise is seeded from ``base.seed``, the evaluation's sequences seed (a rollout
 seed, :mod:`mowm.eval.seeded`) and the robot state, so a chain's outcome does not depend on
 which worker runs it.
@@ -43,6 +45,7 @@ class MoWMPlanner:
     def __init__(self, env: Any, params: Params, variant: str, device: str = "cpu") -> None:
         from mowm.policy import load_policy
         from mowm.policy.features import STREAMS, WorldModels
+        from mowm.train.precision import stage_precision
 
         self.env, self.params, self.variant = env, params, variant
         self.policy = load_policy(policy_dir(params, variant), device)
@@ -53,6 +56,7 @@ class MoWMPlanner:
         if stale:
             raise ValueError(f"{policy_dir(params, variant)}: trained on other world models "
                              f"({stale}); rerun cache-features and train-policy")
+        self.precision = stage_precision(params.base, params.policy)
         self.execute = params.policy.execute_steps
         self.size = params.clips.image_size
         self.queue: list[np.ndarray] = []
@@ -77,8 +81,11 @@ class MoWMPlanner:
         batch["frame"] = frame
         batch["text_pooled"] = self.wm.text_inputs([instruction])[2]
         batch["robot_obs"] = torch.from_numpy(robot_obs)[None]
-        chunk = self.policy.sample(batch, generator=self._generator(robot_obs), snap=True)
-        return chunk[0].cpu().numpy().astype(np.float64)
+        from mowm.train.precision import precision
+
+        with precision(self.precision, frame.device):
+            chunk = self.policy.sample(batch, generator=self._generator(robot_obs), snap=True)
+        return chunk[0].float().cpu().numpy().astype(np.float64)
 
     def step(self, obs: dict, instruction: str) -> np.ndarray:
         """The next action of the current chunk (a new chunk when it is used up)."""

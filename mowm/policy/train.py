@@ -93,7 +93,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
               "model": {"parameters": n_params, "needs": list(model.needs()),
                         "train_clips": len(train), "val_clips": len(val)}}
     stage = f"{STAGE}_{variant}"
-    train_cfg = TrainConfig.from_section(cfg, seed=params.base.seed)
+    train_cfg = TrainConfig.for_stage(cfg, params.base)
     with atomic_dir(final, overwrite=True) as tmp:
         result = Trainer(model, train, loss_fn, train_cfg, tmp, stage=stage,
                          ckpt_dir=ckpt_dir(STAGE, params) / variant,

@@ -30,7 +30,7 @@ class TrainConfig:
     betas: tuple[float, float] = (0.9, 0.999)
     grad_clip: float = 1.0  # max gradient norm; <= 0 disables clipping
     seed: int = 0
-    amp: bool = True  # bf16 autocast, only ever on CUDA
+    precision: str = "fp32"  # fp32 | bf16 (autocast, fp32 master weights): mowm.train.precision
     checkpoint_every: int = 500
     keep_checkpoints: int = 2
     log_every: int = 10
@@ -49,6 +49,8 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
         if not 0 <= self.warmup <= self.steps:
             raise ValueError(f"TrainConfig.warmup {self.warmup} must be in 0..steps")
+        if self.precision not in ("fp32", "bf16"):
+            raise ValueError(f"TrainConfig.precision {self.precision!r} is not fp32|bf16")
         if self.lr <= 0 or self.final_lr < 0 or self.weight_decay < 0:
             raise ValueError("TrainConfig: lr must be > 0, final_lr and weight_decay >= 0")
 
@@ -62,6 +64,16 @@ class TrainConfig:
         if "betas" in values:
             values["betas"] = tuple(values["betas"])
         return cls(**values)
+
+    @classmethod
+    def for_stage(cls, section: Any, base: Any, **overrides: Any) -> TrainConfig:
+        """:meth:`from_section` with the run's seed (``base.seed``) and the stage's precision
+        (the section's ``precision``, else ``base.precision``), then ``overrides``."""
+        from mowm.train.precision import stage_precision
+
+        return cls.from_section(section, **{"seed": base.seed,
+                                            "precision": stage_precision(base, section),
+                                            **overrides})
 
 
 def cosine_lr(step: int, *, lr: float, total: int, warmup: int = 0, final_lr: float = 0.0) -> float:

@@ -5,7 +5,9 @@ its params section), and calls ``Trainer(...).fit()``. The trainer brings
 
 * AdamW with decoupled weight decay on weights (not biases or norms) and a per-step cosine
   schedule with linear warmup (:mod:`mowm.train.optim`; paper section 4.1), gradient
-  clipping, seeds (python, numpy, torch; ``seed + rank``), bf16 autocast only on CUDA;
+  clipping, seeds (python, numpy, torch; ``seed + rank``), the stage's precision
+  (:mod:`mowm.train.precision`: fp32, or bf16 autocast with fp32 master weights and optimizer
+  state, on CPU and CUDA) around every loss and evaluation;
 * ``torchrun`` DDP when ``WORLD_SIZE`` > 1 (gloo on CPU, NCCL on GPUs), a
   ``DistributedSampler`` (``batch_size`` is per rank), logging and checkpoints on rank 0;
 * checkpoints (:mod:`mowm.train.checkpoint`) every ``checkpoint_every`` steps and at the end,
@@ -25,7 +27,6 @@ checkpoints to ``ckpt_dir`` (default ``<out_dir>/checkpoints``).
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
 import json
@@ -65,6 +66,7 @@ from mowm.train.distributed import (
     teardown_distributed,
 )
 from mowm.train.optim import TrainConfig, apply_schedule, build_optimizer
+from mowm.train.precision import precision
 
 LossOutput = torch.Tensor | tuple[torch.Tensor, Mapping[str, float | torch.Tensor]]
 LossFn = Callable[[nn.Module, Any], LossOutput]
@@ -93,13 +95,6 @@ def to_device(batch: Any, device: torch.device) -> Any:
     if isinstance(batch, list | tuple):
         return type(batch)(to_device(v, device) for v in batch)
     return batch
-
-
-def autocast(device: torch.device, enabled: bool) -> contextlib.AbstractContextManager[Any]:
-    """bf16 autocast on CUDA when ``enabled``; nothing on CPU."""
-    if enabled and device.type == "cuda":
-        return torch.autocast("cuda", dtype=torch.bfloat16)
-    return contextlib.nullcontext()
 
 
 def _jsonable(cfg: TrainConfig) -> dict[str, Any]:
@@ -297,7 +292,7 @@ class Trainer:
                 epoch, skip = divmod(step, spe)
                 for batch in self._loader(info, epoch, skip, spe):
                     lr, wd = apply_schedule(optimizer, step, cfg)
-                    with autocast(info.device, cfg.amp):
+                    with precision(cfg.precision, info.device):
                         out = self.loss_fn(wrapped, to_device(batch, info.device))
                     loss, extra = (out, {}) if torch.is_tensor(out) else out
                     if not torch.isfinite(loss.detach()):
@@ -344,7 +339,7 @@ class Trainer:
             modes = [(m, m.training) for m in model.modules()]
             model.eval()
             try:
-                with torch.no_grad(), autocast(info.device, self.config.amp):
+                with torch.no_grad(), precision(self.config.precision, info.device):
                     metrics = dict(self.eval_fn(model, step))
             finally:
                 for m, training in modes:
@@ -392,5 +387,5 @@ class Trainer:
                            run_id=self._run_id)
 
 
-__all__ = ["EvalFn", "LossFn", "TrainConfig", "TrainResult", "Trainer", "autocast",
+__all__ = ["EvalFn", "LossFn", "TrainConfig", "TrainResult", "Trainer",
            "run_fingerprint", "supersede", "to_device"]

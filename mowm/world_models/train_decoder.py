@@ -136,7 +136,7 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
                         "parameters": sum(p.numel() for p in decoder.parameters())}}
     with atomic_dir(final, overwrite=True) as tmp:
         result = Trainer(decoder, train, loss_fn,
-                         TrainConfig.from_section(cfg, seed=params.base.seed), tmp, stage=STAGE,
+                         TrainConfig.for_stage(cfg, params.base), tmp, stage=STAGE,
                          ckpt_dir=ckpt_dir(STAGE, params), eval_fn=eval_fn,
                          eval_every=cfg.checkpoint_every, params=logged,
                          tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,

@@ -127,7 +127,7 @@ def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool 
         return last["metrics"]
 
     final = model_dir(cfg, params)
-    train_cfg = TrainConfig.from_section(cfg, seed=params.base.seed)
+    train_cfg = TrainConfig.for_stage(cfg, params.base)
     extra = {"encoder_hash": train.cache.encoder_hash, "grid": train.cache.grid,
              "stage": STAGE, "profile": params.base.profile}
     logged = {"latent_wm": dataclasses.asdict(cfg), "tokens": dataclasses.asdict(params.tokens),

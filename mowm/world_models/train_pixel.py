@@ -130,7 +130,7 @@ def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
         return last["metrics"]
 
     final = model_dir(cfg, params)
-    train_cfg = TrainConfig.from_section(cfg, seed=params.base.seed)
+    train_cfg = TrainConfig.for_stage(cfg, params.base)
     extra = {"stage": STAGE, "profile": params.base.profile, "text_encoder": text.encoder}
     logged = {"pixel_wm": dataclasses.asdict(cfg), "clips": dataclasses.asdict(params.clips),
               "model": {"parameters": n_params, "c_low": model.c_low, "grid": grid,

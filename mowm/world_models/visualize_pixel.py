@@ -68,6 +68,7 @@ def visualize_pixel_wm(params: Params, *, track: bool = True, progress: bool = T
     from mowm.paths import clips_split, model_dir, text_file
     from mowm.tracking import Tracker
     from mowm.train.checkpoint import write_json_atomic
+    from mowm.train.precision import precision, stage_precision
     from mowm.world_models.pixel import load_pixel_wm
     from mowm.world_models.pixel_data import PixelClips
 
@@ -80,16 +81,18 @@ def visualize_pixel_wm(params: Params, *, track: bool = True, progress: bool = T
     b = clips.batch()
     frames, fut = b["frames"], b["frames"][:, 1:]
     gen = torch.Generator().manual_seed(SEED)
+    kind = stage_precision(params.base, cfg)  # as G trained
     t1 = time.perf_counter()
-    one = torch.cat([model.predict_one_step(frames[i:i + 16, 0], b["text"][i:i + 16],
-                                            b["text_mask"][i:i + 16], gen)
-                     for i in range(0, len(frames), 16)])
-    t2 = time.perf_counter()
-    starts = tqdm(range(0, len(frames), 16), desc=f"{STAGE} sample", unit="batch",
-                  disable=not progress, leave=False)
-    sampled = torch.cat([model.sample(frames[i:i + 16, 0], b["text"][i:i + 16],
-                                      b["text_mask"][i:i + 16], generator=gen)
-                         for i in starts])
+    with precision(kind):
+        one = torch.cat([model.predict_one_step(frames[i:i + 16, 0], b["text"][i:i + 16],
+                                                b["text_mask"][i:i + 16], gen)
+                         for i in range(0, len(frames), 16)]).float()
+        t2 = time.perf_counter()
+        starts = tqdm(range(0, len(frames), 16), desc=f"{STAGE} sample", unit="batch",
+                      disable=not progress, leave=False)
+        sampled = torch.cat([model.sample(frames[i:i + 16, 0], b["text"][i:i + 16],
+                                          b["text_mask"][i:i + 16], generator=gen)
+                             for i in starts]).float()
     t3 = time.perf_counter()
     copy = _mse(frames[:, :1].expand_as(fut), fut)
     m1, ms = _mse(one, fut), _mse(sampled, fut)

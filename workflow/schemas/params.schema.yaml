@@ -10,6 +10,7 @@ properties:
       seed: {type: integer, minimum: 0}
       profile: {type: string, enum: [default, smoke, paper]}
       threads: {type: [integer, "null"], minimum: 1}
+      precision: {type: string, enum: [fp32, bf16]}
   sim:
     type: object
     additionalProperties: false
@@ -98,6 +99,7 @@ properties:
     type: object
     additionalProperties: false
     properties:
+      precision: {type: ["null", string], enum: [null, fp32, bf16]}
       steps: {type: integer, minimum: 1}
       batch_size: {type: integer, minimum: 1}
       lr: {type: number, exclusiveMinimum: 0}
@@ -121,6 +123,7 @@ properties:
     type: object
     additionalProperties: false
     properties:
+      precision: {type: ["null", string], enum: [null, fp32, bf16]}
       root: {type: string}
       grid: {type: [integer, "null"], minimum: 1}
       batch_size: {type: integer, minimum: 1}
@@ -128,6 +131,7 @@ properties:
     type: object
     additionalProperties: false
     properties:
+      precision: {type: ["null", string], enum: [null, fp32, bf16]}
       steps: {type: integer, minimum: 1}
       batch_size: {type: integer, minimum: 1}
       lr: {type: number, exclusiveMinimum: 0}
@@ -151,6 +155,7 @@ properties:
     type: object
     additionalProperties: false
     properties:
+      precision: {type: ["null", string], enum: [null, fp32, bf16]}
       steps: {type: integer, minimum: 1}
       batch_size: {type: integer, minimum: 1}
       lr: {type: number, exclusiveMinimum: 0}
@@ -169,6 +174,7 @@ properties:
     type: object
     additionalProperties: false
     properties:
+      precision: {type: ["null", string], enum: [null, fp32, bf16]}
       steps: {type: integer, minimum: 1}
       batch_size: {type: integer, minimum: 1}
       lr: {type: number, exclusiveMinimum: 0}
@@ -207,6 +213,7 @@ properties:
     type: object
     additionalProperties: false
     properties:
+      precision: {type: ["null", string], enum: [null, fp32, bf16]}
       steps: {type: integer, minimum: 1}
       batch_size: {type: integer, minimum: 1}
       lr: {type: number, exclusiveMinimum: 0}
@@ -251,5 +258,6 @@ properties:
     type: object
     additionalProperties: false
     properties:
+      precision: {type: ["null", string], enum: [null, fp32, bf16]}
       root: {type: string}
       batch_size: {type: integer, minimum: 1}

@@ -1,0 +1,101 @@
+"""Numeric precision of a stage: ``fp32`` or ``bf16`` (autocast), on CPU as on CUDA.
+
+``precision(kind, device)`` is the one context every training step and every inference pass
+of the pipeline runs under:
+
+* ``fp32``: nothing changes (the numbers of every run before the key existed);
+* ``bf16``: ``torch.autocast(device, dtype=torch.bfloat16)``: matmuls and convolutions run on
+  the CPU's AMX / AVX-512 BF16 units (or CUDA's tensor cores) while the weights, their
+  gradients and the optimizer state stay fp32 (autocast casts a copy per step, cached within
+  the region; AdamW updates the fp32 master weights). Losses are reduced in fp32 (autocast's
+  fp32 ops: ``mse_loss``, ``layer_norm``, softmax, ...).
+
+On CPU, torch's fused attention kernel is 4-15x slower in bf16 than in fp32 at our shapes
+(forward + backward, one thread, torch 2.13: [32, 4, 16 x 67, 32] 17.1 ms vs 2.3 ms; math
+backend 5.1 ms; the same kernel on inputs upcast to fp32 3.8 ms: ``/tmp`` probes recorded in
+``mowm bench peak``'s ``attention`` section). So under ``bf16`` on CPU,
+``torch.nn.functional.scaled_dot_product_attention`` is routed, for the duration of the
+context, through :func:`fp32_sdpa`, which upcasts bf16 inputs, runs the fp32 kernel and casts
+the result back. That covers our own blocks and the libraries' (diffusers' attention processors
+and transformers' ``sdpa`` attention look the function up on ``torch.nn.functional`` at call
+time). Outside a ``bf16`` context the function is torch's own.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+from collections.abc import Iterator
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+
+from mowm.config_sections import PRECISIONS, BaseConfig
+
+_TORCH_SDPA = F.scaled_dot_product_attention
+_lock = threading.Lock()
+_depth = 0
+
+
+def check_precision(value: str, key: str) -> str:
+    """``value`` if it is one of :data:`PRECISIONS`, else a ``ValueError`` naming ``key``."""
+    if value not in PRECISIONS:
+        raise ValueError(f"{key}: {value!r} is not one of {'|'.join(PRECISIONS)}")
+    return value
+
+
+def stage_precision(base: BaseConfig, section: Any) -> str:
+    """The precision of a stage: its section's ``precision`` if set, else ``base.precision``."""
+    own = getattr(section, "precision", None)
+    return check_precision(own if own is not None else base.precision, "precision")
+
+
+def fp32_sdpa(query: torch.Tensor, key: torch.Tensor, value: torch.Tensor,
+              *args: Any, **kwargs: Any) -> torch.Tensor:
+    """torch's ``scaled_dot_product_attention`` computed in fp32 when its inputs are bf16 on
+    CPU (the result in the inputs' dtype); otherwise torch's own call, unchanged."""
+    if query.device.type == "cpu" and query.dtype == torch.bfloat16:
+        mask = kwargs.get("attn_mask", args[0] if args else None)
+        if mask is not None and mask.dtype == torch.bfloat16:
+            if args:
+                args = (mask.float(), *args[1:])
+            else:
+                kwargs["attn_mask"] = mask.float()
+        with torch.autocast("cpu", enabled=False):
+            out = _TORCH_SDPA(query.float(), key.float(), value.float(), *args, **kwargs)
+        return out.to(query.dtype)
+    return _TORCH_SDPA(query, key, value, *args, **kwargs)
+
+
+@contextlib.contextmanager
+def _fp32_attention() -> Iterator[None]:
+    global _depth
+    with _lock:
+        _depth += 1
+        F.scaled_dot_product_attention = fp32_sdpa
+    try:
+        yield
+    finally:
+        with _lock:
+            _depth -= 1
+            if _depth == 0:
+                F.scaled_dot_product_attention = _TORCH_SDPA
+
+
+@contextlib.contextmanager
+def precision(kind: str, device: torch.device | str = "cpu") -> Iterator[None]:
+    """Run the block in ``kind`` precision on ``device`` (see the module docstring)."""
+    check_precision(kind, "precision")
+    if kind == "fp32":
+        yield
+        return
+    dev = torch.device(device)
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(torch.autocast(dev.type, dtype=torch.bfloat16))
+        if dev.type == "cpu":
+            stack.enter_context(_fp32_attention())
+        yield
+
+
+__all__ = ["PRECISIONS", "check_precision", "fp32_sdpa", "precision", "stage_precision"]
