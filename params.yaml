@@ -76,6 +76,7 @@ encoder:                   # V-JEPA 2 (transformers VJEPA2Model); crop size = cl
   pred_num_attention_heads: 4
 
 pretrain_encoder:          # `mowm pretrain-encoder`: JEPA objective on the training frames
+  precision: null          # fp32 | bf16 | null: base.precision
   out: models/pretrain_encoder
   steps: 300
   batch_size: 32
@@ -94,11 +95,13 @@ pretrain_encoder:          # `mowm pretrain-encoder`: JEPA objective on the trai
   probe_random_seeds: 5     # random inits the probe compares with (seeds base.seed, +1, ...)
 
 tokens:                    # `mowm cache-tokens`: frozen encoder tokens of every clip frame
+  precision: null          # fp32 | bf16 | null: base.precision
   root: data/tokens
   grid: 4                  # token grid h = w shared by both world models and the fusion
   batch_size: 64
 
 latent_wm:                 # `mowm train-latent-wm`: F of eq. 2
+  precision: null          # fp32 | bf16 | null: base.precision
   out: models/latent_wm
   width: 192
   depth: 4
@@ -117,6 +120,7 @@ latent_wm:                 # `mowm train-latent-wm`: F of eq. 2
   eval_clips: 256
 
 latent_decoder:            # `mowm train-latent-decoder`: tokens -> frame (paper 4.3), PNG strip
+  precision: null          # fp32 | bf16 | null: base.precision
   out: models/latent_decoder
   channels: [128, 64, 32, 16]
   steps: 600
@@ -129,6 +133,7 @@ latent_decoder:            # `mowm train-latent-decoder`: tokens -> frame (paper
   strip_clips: 4
 
 policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion head (eq. 7)
+  precision: null          # fp32 | bf16 | null: base.precision
   out: models/policy       # <out>/<profile>/<variant>/
   variants: [concat, cross_attn, pixel_only, latent_only, none, adaptive]  # fusion names
   dim: 128                 # D, the shared width of eq. 4
@@ -162,6 +167,7 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
   log_every: 10
 
 pixel_wm:                  # `mowm train-pixel-wm`: G of eq. 1 (SVD UNet + text cross-attention)
+  precision: null          # fp32 | bf16 | null: base.precision
   out: models/pixel_wm
   pretrained: null         # local SVD img2vid dir (unet/, vae/; paper); null = small UNet below
   latent: s2d              # s2d (lossless 4x4 space-to-depth) | pixel (resized) | vae (pretrained)
@@ -204,5 +210,6 @@ pixel_wm:                  # `mowm train-pixel-wm`: G of eq. 1 (SVD UNet + text 
   viz_out: results/visualize_pixel_wm
 
 features:                  # `mowm cache-features`: frozen world-model features of every clip
+  precision: null          # fp32 | bf16 | null: base.precision
   root: data/features      # <root>/<profile>/<split>/{phi_pixel,phi_latent}.npy
   batch_size: 32
