@@ -403,7 +403,7 @@ class FeaturesConfig:
         _check_precision(self.precision, "features.precision")
 
 
-__all__ = ["PRECISIONS", "ParamsError", "BaseConfig", "SimConfig", "DataConfig", "EvalConfig", "RolloutConfig",
-           "SimReportConfig", "ClipsConfig", "TrackingConfig", "TrainSection", "TextConfig",
-           "EncoderConfig", "PretrainEncoderConfig", "TokensConfig", "LatentWMConfig",
+__all__ = ["PRECISIONS", "ParamsError", "BaseConfig", "SimConfig", "DataConfig", "EvalConfig",
+           "RolloutConfig", "SimReportConfig", "ClipsConfig", "TrackingConfig", "TrainSection",
+           "TextConfig", "EncoderConfig", "PretrainEncoderConfig", "TokensConfig", "LatentWMConfig",
            "LatentDecoderConfig", "PolicyConfig", "PixelWMConfig", "FeaturesConfig"]

@@ -1,9 +1,11 @@
 """``mowm bench <name> --params params.yaml [--quick] [--json PATH]``: measured throughput.
 
 Each module of :data:`BENCH_MODULES` registers its benchmarks with
-:func:`mowm.bench.core.benchmark` when imported (``sim``: the play table; later ``latent``,
-``pixel``, ``policy``); a module that is not written yet is skipped. Every benchmark gets the
-options ``--params``, ``--quick`` (fewer, shorter repetitions) and ``--json PATH``.
+:func:`mowm.bench.core.benchmark` when imported (``peak``: the matmul ceiling every other
+bench compares its FLOP/s with; ``sim``: the play table; ``latent``, ``pixel``, ``policy``;
+``train``: every trainer's step, fp32 vs bf16); a module that is not written yet is skipped.
+Every benchmark gets the options ``--params``, ``--quick`` (fewer, shorter repetitions) and
+``--json PATH``.
 """
 
 from __future__ import annotations
@@ -16,10 +18,12 @@ from mowm.bench.core import BENCHMARKS, Benchmark, Figure, benchmark, render_tab
 from mowm.config import Params
 
 BENCH_MODULES: tuple[str, ...] = (
+    "mowm.bench.peak",
     "mowm.bench.sim",
     "mowm.bench.latent",
     "mowm.bench.pixel",
     "mowm.bench.policy",
+    "mowm.bench.train",
 )
 
 

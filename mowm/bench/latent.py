@@ -2,11 +2,14 @@
 
 Figures (each timed here, on this machine, with the sizes of ``params``):
 
-* ``peak``: fp32 matmul GFLOP/s of this machine (square matmuls), the ceiling below;
+* ``ceiling``: the bf16 matmul ceiling of this machine, measured in this run
+  (:func:`mowm.bench.peak.bf16_ceiling`);
 * ``cached``: training steps/s and samples/s of F (forward, eq. 2 L1, backward, AdamW) on
   tokens read from the fp16 token cache (the real one of the profile if it exists, else a
-  temporary memmap of the same shape), and the achieved GFLOP/s (FLOPs of one step counted by
-  ``torch.utils.flop_counter``) as a fraction of the peak;
+  temporary memmap of the same shape) in the stage's precision (``latent_wm.precision``, else
+  ``base.precision``), and the achieved GFLOP/s (FLOPs of one step counted by
+  ``torch.utils.flop_counter``) as a fraction of the ceiling; ``cached, fp32`` / ``cached,
+  bf16``: the same step in each precision;
 * ``on the fly``: the same steps when each clip's T+1 frames are first encoded by the frozen
   V-JEPA 2 encoder (the profile's trained one if it exists, else a random one of its config),
   and the speed-up of caching (the ratio).
@@ -35,17 +38,6 @@ class Settings:
     @classmethod
     def of(cls, quick: bool) -> Settings:
         return cls(seconds=1.0, repeats=2) if quick else cls(seconds=4.0, repeats=3)
-
-
-def matmul_peak(st: Settings, n: int = 1024) -> tuple[Figure, float]:
-    """fp32 GFLOP/s of ``n x n`` matmuls (2 n^3 FLOPs each)."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
-    rate = measure_rate(lambda: a @ b, st.seconds, st.repeats)
-    gflops = rate.median * 2 * n ** 3 / 1e9
-    fig = Figure("peak", f"fp32 matmul {n}x{n}", gflops, "GFLOP/s",
-                 min(rate.rates) * 2 * n ** 3 / 1e9, max(rate.rates) * 2 * n ** 3 / 1e9,
-                 len(rate.rates), {"threads": torch.get_num_threads()})
-    return fig, gflops
 
 
 def _encoder(params: Params) -> Any:
@@ -77,13 +69,15 @@ def _tokens(params: Params, n_s: int, dim: int, frames: int, tmp: Path) -> tuple
     return arr, "temporary memmap (no token cache yet)"
 
 
-def measure_training(params: Params, st: Settings, peak: float) -> list[Figure]:
+def measure_training(params: Params, st: Settings, ceiling: float) -> list[Figure]:
     from torch.utils.flop_counter import FlopCounterMode
 
     from mowm.encoders.vjepa import encode_frames
+    from mowm.train.precision import PRECISIONS, precision, stage_precision
     from mowm.world_models.latent import LatentWorldModel
 
     cfg, clips = params.latent_wm, params.clips
+    own = stage_precision(params.base, cfg)
     encoder, enc_src = _encoder(params)
     size, T, bs = clips.image_size, clips.T, cfg.batch_size
     with torch.no_grad():
@@ -107,8 +101,9 @@ def measure_training(params: Params, st: Settings, peak: float) -> list[Figure]:
             return torch.from_numpy(store[idx.ravel()].astype(np.float32)).view(
                 bs, T + 1, n_s, dim)
 
-        def step(states: torch.Tensor) -> None:
-            loss = model.loss(states, text, mask)
+        def step(states: torch.Tensor, kind: str = own) -> None:
+            with precision(kind):
+                loss = model.loss(states, text, mask)
             loss.backward()
             opt.step()
             opt.zero_grad(set_to_none=True)
@@ -129,13 +124,22 @@ def measure_training(params: Params, st: Settings, peak: float) -> list[Figure]:
                   T * n_s + n_c, "batch": bs, "tokens": src, "encoder": enc_src}
         r_cached = measure_rate(cached, st.seconds, st.repeats)
         r_fly = measure_rate(on_the_fly, st.seconds, st.repeats)
-    figs.append(r_cached.figure("cached", "training steps/s", "steps/s", **detail))
+        by_kind = {k: measure_rate(lambda k=k: step(batch_from_cache(), k), st.seconds,
+                                   st.repeats) for k in PRECISIONS}
+    figs.append(r_cached.figure("cached", "training steps/s", "steps/s", precision=own,
+                                **detail))
     figs.append(Figure("cached", "samples/s", r_cached.median * bs, "samples/s",
                        min(r_cached.rates) * bs, max(r_cached.rates) * bs, st.repeats))
     figs.append(Figure("cached", "FLOPs per step (fwd+bwd)", flops / 1e9, "GFLOP"))
     achieved = flops * r_cached.median / 1e9
     figs.append(Figure("cached", "achieved", achieved, "GFLOP/s"))
-    figs.append(Figure("cached", "achieved / matmul peak", 100 * achieved / peak, "%"))
+    figs.append(Figure("cached", "achieved / bf16 ceiling", 100 * achieved / ceiling, "%"))
+    for k, r in by_kind.items():
+        figs.append(r.figure(f"cached, {k}", "training steps/s", "steps/s"))
+        figs.append(Figure(f"cached, {k}", "achieved / bf16 ceiling",
+                           100 * flops * r.median / 1e9 / ceiling, "%"))
+    figs.append(Figure("cached", "bf16 speed-up over fp32", by_kind["bf16"].median /
+                       by_kind["fp32"].median, "x"))
     figs.append(r_fly.figure("on the fly", "training steps/s (encode T+1 frames per clip)",
                              "steps/s", encoder=enc_src))
     figs.append(Figure("on the fly", "samples/s", r_fly.median * bs, "samples/s",
@@ -151,9 +155,11 @@ def measure_training(params: Params, st: Settings, peak: float) -> list[Figure]:
 @benchmark("latent", "latent world model training: token cache vs on-the-fly encoding, FLOP/s")
 def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
     """All figures of ``mowm bench latent``."""
+    from mowm.bench.peak import bf16_ceiling
+
     st = Settings.of(bool(getattr(args, "quick", False)))
-    peak_fig, peak = matmul_peak(st)
-    return [peak_fig, *measure_training(params, st, peak)]
+    ceiling, fig = bf16_ceiling()
+    return [fig, *measure_training(params, st, ceiling)]
 
 
-__all__ = ["Settings", "matmul_peak", "measure", "measure_training"]
+__all__ = ["Settings", "measure", "measure_training"]

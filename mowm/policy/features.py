@@ -63,7 +63,6 @@ class WorldModels:
                  device: str = "cpu") -> None:
         from mowm.encoders.text import load_text_embeddings
         from mowm.paths import encoder_dir, model_dir, text_file
-
         from mowm.train.precision import stage_precision
 
         self.params, self.streams, self.device = params, tuple(streams), device
