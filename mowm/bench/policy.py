@@ -5,7 +5,11 @@ split into its parts, each timed on its own: ``pixel features`` (one UNet pass o
 ``latent rollout`` (E on the frame, then F's T-step rollout, eq. 2), ``fusion`` (eq. 4-6 or
 the variant's own) and ``denoising`` (the head's DDIM sampling, eq. 7). A variant pays only
 for the world models it reads. Per control step = per chunk / ``policy.execute_steps``. The
-last figures give each variant's step relative to ``pixel_only`` (VPP's cost).
+last figures give each variant's step relative to ``pixel_only`` (VPP's cost). Each part runs
+in the precision the planner runs it in (world models: ``features.precision``; fusion and
+head: ``policy.precision``; else ``base.precision``), and each variant's chunk gives its FLOPs
+(``FlopCounterMode``) and the achieved GFLOP/s as a fraction of the bf16 ceiling measured in
+this run (:func:`mowm.bench.peak.bf16_ceiling`).
 
 Models have the profile's shapes; their weights are random (latency does not depend on them),
 so the benchmark runs before anything is trained.
@@ -46,10 +50,15 @@ def _models(params: Params) -> dict[str, Any]:
                      "denoising")
 def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
     """All figures of ``mowm bench policy``."""
+    from mowm.bench.peak import bf16_ceiling, count_flops
     from mowm.encoders.vjepa import encode_frames
     from mowm.policy import Policy
     from mowm.policy.features import STREAMS
+    from mowm.train.precision import precision, stage_precision
 
+    wm_kind = stage_precision(params.base, params.features)
+    pol_kind = stage_precision(params.base, params.policy)
+    ceiling, ceiling_fig = bf16_ceiling()
     quick = bool(getattr(args, "quick", False))
     seconds, repeats = (0.5, 2) if quick else (2.0, 3)
     m = _models(params)
@@ -62,17 +71,26 @@ def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
                                                   torch.Generator().manual_seed(0)),
                  "phi_latent": m["latent"].predict(encode_frames(m["encoder"], frame,
                                                                  params.tokens.grid), text, mask)}
+    def in_kind(fn: Any, kind: str) -> Any:
+        def call() -> Any:
+            with precision(kind):
+                return fn()
+        return call
+
     parts = {
-        "phi_pixel": lambda: m["pixel"].features(frame, text, mask,
-                                                 torch.Generator().manual_seed(0)),
-        "phi_latent": lambda: m["latent"].predict(
-            encode_frames(m["encoder"], frame, params.tokens.grid), text, mask),
+        "phi_pixel": in_kind(lambda: m["pixel"].features(frame, text, mask,
+                                                         torch.Generator().manual_seed(0)),
+                             wm_kind),
+        "phi_latent": in_kind(lambda: m["latent"].predict(
+            encode_frames(m["encoder"], frame, params.tokens.grid), text, mask), wm_kind),
     }
     names = {"phi_pixel": "pixel features", "phi_latent": "latent rollout"}
     part_ms: dict[str, float] = {}
-    figs: list[Figure] = []
+    part_flops: dict[str, int] = {}
+    figs: list[Figure] = [ceiling_fig]
     with torch.no_grad():
         for s in STREAMS:
+            part_flops[s] = count_flops(parts[s])
             r = measure_rate(parts[s], seconds, repeats)
             part_ms[s] = 1e3 / r.median
             figs.append(Figure("world models", f"{names[s]} per chunk", part_ms[s], "ms",
@@ -87,17 +105,27 @@ def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
             batch = {**feats, "frame": frame, "text_pooled": torch.randn(1, TEXT_DIM),
                      "robot_obs": torch.randn(1, 15)}
             inputs = {k: batch[k] for k in pol.fusion.needs()}
-            cond = pol.condition(batch)
-            r_f = measure_rate(lambda p=pol, i=inputs: p.fusion(**i), seconds, repeats)
-            r_d = measure_rate(lambda p=pol, cd=cond: p.head.sample(cd), seconds, repeats)
+            with precision(pol_kind):
+                cond = pol.condition(batch)
+            fuse = in_kind(lambda p=pol, i=inputs: p.fusion(**i), pol_kind)
+            denoise = in_kind(lambda p=pol, cd=cond: p.head.sample(cd), pol_kind)
+            r_f = measure_rate(fuse, seconds, repeats)
+            r_d = measure_rate(denoise, seconds, repeats)
             wm_ms = sum(part_ms[s] for s in STREAMS if s in pol.needs())
             chunk_ms = wm_ms + 1e3 / r_f.median + 1e3 / r_d.median
+            flops = (sum(part_flops[s] for s in STREAMS if s in pol.needs())
+                     + count_flops(fuse) + count_flops(denoise))
+            achieved = flops / (chunk_ms / 1e3) / 1e9
             step_ms[variant] = chunk_ms / cfg.execute_steps
             figs += [Figure(variant, "world models (the streams it reads)", wm_ms, "ms"),
                      Figure(variant, "fusion", 1e3 / r_f.median, "ms"),
                      Figure(variant, f"denoising ({cfg.diffusion_steps_sample} "
                                      f"{cfg.sampler} steps)", 1e3 / r_d.median, "ms"),
-                     Figure(variant, "per chunk", chunk_ms, "ms"),
+                     Figure(variant, "per chunk", chunk_ms, "ms",
+                            detail={"world_models": wm_kind, "policy": pol_kind}),
+                     Figure(variant, "FLOPs per chunk", flops / 1e9, "GFLOP"),
+                     Figure(variant, "achieved / bf16 ceiling", 100 * achieved / ceiling, "%",
+                            detail={"gflops": round(achieved, 2)}),
                      Figure(variant, f"per control step (chunk / {cfg.execute_steps})",
                             step_ms[variant], "ms")]
     if "pixel_only" in step_ms:

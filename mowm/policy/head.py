@@ -2,8 +2,8 @@
 
 The denoiser eps_theta is a small transformer over the action chunk (one token per action,
 [B, chunk, action_dim] in, the predicted noise of the same shape out): pre-norm decoder blocks
-of self-attention over the chunk, cross-attention to the condition tokens, and an FFN. The
-condition tokens are
+(:mod:`mowm.policy.blocks`) of self-attention over the chunk, cross-attention to the condition
+tokens, and an FFN. The condition tokens are
 
 * Phi_final [B, T', N_s, D] flattened to T' * N_s tokens, with learned time-step and spatial
   position embeddings. The paper names Phi_fused as the condition in one sentence and
@@ -37,6 +37,7 @@ from diffusers.models.embeddings import TimestepEmbedding, Timesteps
 from torch import nn
 
 from mowm.config import PolicyConfig
+from mowm.policy.blocks import Decoder
 
 
 @dataclass(frozen=True)
@@ -87,10 +88,8 @@ class DiffusionHead(nn.Module):
         self.time_emb = TimestepEmbedding(w, w)
         self.action_in = nn.Linear(action_dim, w)
         self.action_pos = nn.Parameter(torch.randn(chunk, w) * 0.02)
-        layer = nn.TransformerDecoderLayer(w, cfg.head_heads, int(cfg.ffn_mult * w),
-                                           cfg.dropout, activation="gelu", batch_first=True,
-                                           norm_first=True)
-        self.blocks = nn.TransformerDecoder(layer, cfg.head_depth)
+        self.blocks = Decoder(w, cfg.head_heads, int(cfg.ffn_mult * w), cfg.dropout,
+                              cfg.head_depth)
         self.norm = nn.LayerNorm(w)
         self.out = nn.Linear(w, action_dim)
 

@@ -1,6 +1,7 @@
 """A tiny training job for the trainer tests (run as a script, also under torchrun).
 
-``python mlp_job.py OUT --steps N [--ckpt-every K] [--sleep S] [--track URI]``: an MLP with
+``python mlp_job.py OUT --steps N [--ckpt-every K] [--sleep S] [--track URI] [--precision P]``:
+an MLP with
 dropout on a fixed random regression set; the loss draws torch, numpy and python random numbers,
 so an exact resume needs every RNG state and the data order restored.
 """
@@ -58,11 +59,11 @@ def make_loss(sleep: float = 0.0):
     return loss_fn
 
 
-def config(steps: int, ckpt_every: int) -> TrainConfig:
+def config(steps: int, ckpt_every: int, precision: str = "fp32") -> TrainConfig:
     """A schedule with warmup, annealed weight decay and clipping, so all of them matter."""
     return TrainConfig(steps=steps, batch_size=8, lr=1e-2, warmup=3, weight_decay=0.1,
                        final_weight_decay=0.2, grad_clip=0.5, seed=0,
-                       checkpoint_every=ckpt_every, log_every=4)
+                       checkpoint_every=ckpt_every, log_every=4, precision=precision)
 
 
 def main() -> None:
@@ -72,12 +73,14 @@ def main() -> None:
     p.add_argument("--ckpt-every", type=int, default=3)
     p.add_argument("--sleep", type=float, default=0.0)
     p.add_argument("--track", default=None)
+    p.add_argument("--precision", default="fp32")
     args = p.parse_args()
     torch.set_num_threads(1)
     seed_everything(0)
     model = make_model()
     trainer = Trainer(model, Regression(), make_loss(args.sleep),
-                      config(args.steps, args.ckpt_every), args.out, stage="test_mlp",
+                      config(args.steps, args.ckpt_every, args.precision), args.out,
+                      stage="test_mlp",
                       track=args.track is not None, tracking_uri=args.track, progress=False)
     result = trainer.fit()
     rank = int(os.environ.get("RANK", "0"))

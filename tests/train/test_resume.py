@@ -37,10 +37,13 @@ def assert_same_weights(a: Path, b: Path) -> None:
         assert torch.equal(wa[k], wb[k]), k
 
 
-def test_killed_run_resumes_to_identical_weights(tmp_path: Path) -> None:
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_killed_run_resumes_to_identical_weights(tmp_path: Path, precision: str) -> None:
+    """Also in bf16 (autocast on the CPU's AMX units, fp32 master weights)."""
     ref, killed = tmp_path / "ref", tmp_path / "killed"
-    subprocess.run(job(ref), check=True, env=env(), timeout=TIMEOUT, capture_output=True)
-    proc = subprocess.Popen(job(killed, "--sleep", "0.1"), env=env(),
+    prec = ("--precision", precision)
+    subprocess.run(job(ref, *prec), check=True, env=env(), timeout=TIMEOUT, capture_output=True)
+    proc = subprocess.Popen(job(killed, "--sleep", "0.1", *prec), env=env(),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + TIMEOUT
     while not list_checkpoints(killed / "checkpoints") and proc.poll() is None:
@@ -52,7 +55,8 @@ def test_killed_run_resumes_to_identical_weights(tmp_path: Path) -> None:
     assert not (killed / MODEL_FILE).exists()
     steps = [int(p.name.split("_")[1]) for p in list_checkpoints(killed / "checkpoints")]
     assert steps and max(steps) < STEPS
-    out = subprocess.run(job(killed), env=env(), timeout=TIMEOUT, capture_output=True, text=True)
+    out = subprocess.run(job(killed, *prec), env=env(), timeout=TIMEOUT, capture_output=True,
+                         text=True)
     assert out.returncode == 0, out.stderr
     state = json.loads((killed / TRAINER_FILE).read_text())
     assert state["step"] == STEPS and 0 < state["resumed_from_step"] < STEPS

@@ -16,6 +16,7 @@ import torch
 from torch import nn
 
 from mowm.config import PolicyConfig
+from mowm.policy.blocks import Attention
 from mowm.policy.fusion import FUSIONS, Fusion, projection
 
 
@@ -36,8 +37,7 @@ class CrossAttnFusion(Fusion):
         self.pos = nn.Parameter(torch.randn(n_tokens, d) * 0.02)
         self.norm_q, self.norm_kv, self.norm_ffn = nn.LayerNorm(d), nn.LayerNorm(d), \
             nn.LayerNorm(d)
-        self.attn = nn.MultiheadAttention(d, cfg.fusion_heads, dropout=cfg.dropout,
-                                          batch_first=True)
+        self.attn = Attention(d, cfg.fusion_heads, cfg.dropout, cross=True)
         hidden = max(8, int(cfg.ffn_mult * d))
         self.ffn = nn.Sequential(nn.Linear(d, hidden), nn.GELU(), nn.Linear(hidden, d),
                                  nn.Dropout(cfg.dropout))
@@ -49,6 +49,6 @@ class CrossAttnFusion(Fusion):
         b, t, n, d = pixel.shape
         q = self.norm_q(pixel + self.pos).reshape(b * t, n, d)
         kv = self.norm_kv(latent + self.pos).reshape(b * t, n, d)
-        a, _ = self.attn(q, kv, kv, need_weights=False)
+        a = self.attn(q, kv)
         h = pixel + a.reshape(b, t, n, d)
         return h + self.ffn(self.norm_ffn(h))
