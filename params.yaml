@@ -135,7 +135,8 @@ latent_decoder:            # `mowm train-latent-decoder`: tokens -> frame (paper
 policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion head (eq. 7)
   precision: null          # fp32 | bf16 | null: base.precision
   out: models/policy       # <out>/<profile>/<variant>/
-  variants: [concat, cross_attn, pixel_only, latent_only, none, adaptive]  # fusion names
+  variants: [concat, cross_attn, pixel_only, latent_only, none, adaptive, state]  # fusion
+                           # names; `state`: the privileged-state diagnostic (no images)
   dim: 128                 # D, the shared width of eq. 4
   fusion_heads: 4          # cross_attn
   frame_channels: [32, 64] # `none`: current-frame CNN, one stride-2 conv per entry

@@ -8,6 +8,7 @@
 * ``phi_pixel`` [B, T, N_s, C_low], ``phi_latent`` [B, T, N_s, C_latent], ``frame``
   [B, 3, H, W] in [0, 1] (the clip's current frame): only those the variant needs
   (:meth:`Policy.needs`), others may be absent or ``None``;
+* ``scene_obs`` [B, 24] (raw, the privileged scene state): for the ``state`` diagnostic;
 * ``text_pooled`` [B, D_text] and ``robot_obs`` [B, 15] (raw): always;
 * ``actions`` [B, chunk, 7] (raw ``rel_actions``): for :meth:`Policy.loss`.
 
@@ -75,11 +76,14 @@ class Policy(nn.Module):
         own = self.fusion.needs()
         return (*own, *(k for k in ("text_pooled", "robot_obs") if k not in own))
 
-    def fit_statistics(self, actions: torch.Tensor, robot_obs: torch.Tensor) -> None:
+    def fit_statistics(self, actions: torch.Tensor, robot_obs: torch.Tensor,
+                       scene_obs: torch.Tensor | None = None) -> None:
         """Normaliser statistics from the training clips (see
-        :func:`mowm.policy.normalize.clip_statistics`)."""
+        :func:`mowm.policy.normalize.clip_statistics`); ``scene_obs`` for the variants that
+        read it (``state``)."""
         self.action_norm.fit(actions)
         self.state_norm.fit(robot_obs)
+        self.fusion.fit_statistics(scene_obs)
 
     def condition(self, batch: Mapping[str, Any]) -> HeadCondition:
         """Phi_final of the fusion (eq. 4-6) plus the normalised state and the text."""

@@ -3,8 +3,9 @@
 Item ``i`` of :class:`PolicyClips` is the batch mapping :class:`mowm.policy.Policy` takes:
 ``phi_pixel`` / ``phi_latent`` (from :class:`~mowm.policy.features.FeatureCache`, only the
 streams asked for), ``frame`` [3, H, W] (the current frame; for variants that read it),
-``text_pooled`` [D_text] (the instruction's pooled embedding), ``robot_obs`` [15] and
-``actions`` [chunk, 7] (raw ``rel_actions``).
+``text_pooled`` [D_text] (the instruction's pooled embedding), ``robot_obs`` [15],
+``scene_obs`` [24] (for variants that read it) and ``actions`` [chunk, 7] (raw
+``rel_actions``).
 """
 
 from __future__ import annotations
@@ -56,6 +57,9 @@ class PolicyClips(Dataset):
         }
         if "frame" in self.needs:
             item["frame"] = c["frames"][0]
+        if "scene_obs" in self.needs:
+            row = int(c["frame_rows"][0])
+            item["scene_obs"] = torch.from_numpy(self.clips.index["scene_obs"][row].copy())
         assert self.features is not None or not self.streams
         for s in self.streams:
             item[s] = torch.from_numpy(np.asarray(self.features.arrays[s][i], dtype=np.float32))

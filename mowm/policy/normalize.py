@@ -82,15 +82,16 @@ def snap_gripper(actions: torch.Tensor, dim: int = GRIPPER_DIM) -> torch.Tensor:
     return out
 
 
-def clip_statistics(dataset: Any) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(actions [N * chunk, 7], robot_obs [N, 15])`` of the clips of a
-    :class:`~mowm.data.clips.ClipDataset` (its selected clips only), for
-    :meth:`Normalizer.fit` / ``Policy.fit_statistics``."""
+def clip_statistics(dataset: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(actions [N * chunk, 7], robot_obs [N, 15], scene_obs [N, 24])`` of the clips of a
+    :class:`~mowm.data.clips.ClipDataset` (its selected clips only; the states of their
+    current frames), for :meth:`Normalizer.fit` / ``Policy.fit_statistics``."""
     idx, clips = dataset.index, dataset.clips
     actions = torch.as_tensor(idx["actions"][clips], dtype=torch.float32)
     rows = idx["clip_frame_rows"][clips, 0]
     robot_obs = torch.as_tensor(idx["robot_obs"][rows], dtype=torch.float32)
-    return actions.reshape(-1, actions.shape[-1]), robot_obs
+    scene_obs = torch.as_tensor(idx["scene_obs"][rows], dtype=torch.float32)
+    return actions.reshape(-1, actions.shape[-1]), robot_obs, scene_obs
 
 
 __all__ = ["GRIPPER_DIM", "MODES", "Normalizer", "clip_statistics", "snap_gripper"]

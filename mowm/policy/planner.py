@@ -37,10 +37,14 @@ def policy_dir(params: Params, variant: str) -> Any:
     return model_dir(params.policy, params) / variant
 
 
+def variant_needs_images(variant: str) -> bool:
+    """Whether the variant reads a camera (a world model or the frame); ``state`` does not."""
+    f = FUSIONS.get(variant)
+    return bool(f.needs_pixel or f.needs_latent or f.needs_frame)
+
+
 class MoWMPlanner:
     """``reset()`` / ``step(obs, instruction) -> action`` over a trained policy."""
-
-    needs_images = True
 
     def __init__(self, env: Any, params: Params, variant: str, device: str = "cpu") -> None:
         from mowm.policy import load_policy
@@ -48,6 +52,7 @@ class MoWMPlanner:
         from mowm.train.precision import stage_precision
 
         self.env, self.params, self.variant = env, params, variant
+        self.needs_images = variant_needs_images(variant)
         self.policy = load_policy(policy_dir(params, variant), device)
         self.streams = tuple(s for s in STREAMS if s in self.policy.needs())
         self.wm = WorldModels(params, self.streams, device)
@@ -57,6 +62,7 @@ class MoWMPlanner:
             raise ValueError(f"{policy_dir(params, variant)}: trained on other world models "
                              f"({stale}); rerun cache-features and train-policy")
         self.precision = stage_precision(params.base, params.policy)
+        self.device = device
         self.execute = params.policy.execute_steps
         self.size = params.clips.image_size
         self.queue: list[np.ndarray] = []
@@ -74,16 +80,20 @@ class MoWMPlanner:
         """A fresh action chunk [chunk, 7] for ``obs`` under ``instruction``."""
         from mowm.data.clips import resize_image
 
-        img = resize_image(np.asarray(obs["rgb_obs"]["rgb_static"]), self.size)
-        frame = torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1)[None].float() / 255
         robot_obs = np.asarray(obs["robot_obs"], dtype=np.float32)
-        batch: dict[str, torch.Tensor] = dict(self.wm.features(frame, [instruction]))
-        batch["frame"] = frame
+        batch: dict[str, torch.Tensor] = {}
+        if self.needs_images:  # the camera is rendered only when read (LazyImages)
+            img = resize_image(np.asarray(obs["rgb_obs"]["rgb_static"]), self.size)
+            frame = torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1)[None].float()
+            frame = frame / 255
+            batch.update(self.wm.features(frame, [instruction]), frame=frame)
+        if "scene_obs" in self.policy.needs():
+            batch["scene_obs"] = torch.from_numpy(np.asarray(obs["scene_obs"], np.float32))[None]
         batch["text_pooled"] = self.wm.text_inputs([instruction])[2]
         batch["robot_obs"] = torch.from_numpy(robot_obs)[None]
         from mowm.train.precision import precision
 
-        with precision(self.precision, frame.device):
+        with precision(self.precision, self.device):
             chunk = self.policy.sample(batch, generator=self._generator(robot_obs), snap=True)
         return chunk[0].float().cpu().numpy().astype(np.float64)
 
@@ -104,7 +114,7 @@ def _factory(variant: str) -> Callable[[Any, Params], MoWMPlanner]:
 
         return model_hash(policy_dir(params, variant))
 
-    make.needs_images = True  # type: ignore[attr-defined]
+    make.needs_images = variant_needs_images(variant)  # type: ignore[attr-defined]
     make.identity = identity  # type: ignore[attr-defined]
     make.__qualname__ = f"MoWMPlanner[{variant}]"
     return make
@@ -113,4 +123,4 @@ def _factory(variant: str) -> Callable[[Any, Params], MoWMPlanner]:
 for _name in FUSIONS.names():
     POLICIES.register(f"{PREFIX}{_name}")(_factory(_name))
 
-__all__ = ["PREFIX", "MoWMPlanner", "policy_dir"]
+__all__ = ["PREFIX", "MoWMPlanner", "policy_dir", "variant_needs_images"]

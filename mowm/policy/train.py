@@ -76,7 +76,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
                         model.needs(), hashes=hashes)
     val = PolicyClips(clips_split(params, "validation"), features_dir(params, "validation"),
                       text, model.needs(), hashes=hashes, limit=cfg.eval_clips)
-    model.fit_statistics(*clip_statistics(train.clips))
+    model.fit_statistics(*clip_statistics(train.clips))  # scene_obs: the `state` variant
     val_batch = val.batch()
     n_params = sum(p.numel() for p in model.parameters())
     last: dict[str, Any] = {}

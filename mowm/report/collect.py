@@ -26,7 +26,8 @@ from mowm.eval.results import read_jsonl
 
 TRAINER_STATE = "trainer_state.json"  # the policy's trainer summary: holds its MLflow run id
 # Table 1's measured rows, in the paper's order of increasing fusion (names of policy.variants)
-TABLE1_ORDER = ("none", "pixel_only", "latent_only", "cross_attn", "concat", "adaptive")
+TABLE1_ORDER = ("state", "none", "pixel_only", "latent_only", "cross_attn", "concat",
+                "adaptive")
 LABELS = {
     "none": "no world model (current-frame CNN)",
     "pixel_only": "pixel WM features only",
@@ -34,6 +35,7 @@ LABELS = {
     "cross_attn": "MoWM, cross-attention fusion",
     "concat": "MoWM, concat fusion (eq. 4-6)",
     "adaptive": "MoWM, adaptive fusion",
+    "state": "diagnostic: privileged state (robot_obs + scene_obs, no images)",
 }
 
 

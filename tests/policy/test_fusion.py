@@ -25,7 +25,9 @@ NAMES = FUSIONS.names()
 
 def _build(name: str, cfg: PolicyConfig, seed: int = 0) -> Fusion:
     torch.manual_seed(seed)
-    return build_fusion(name, cfg, **DIMS)
+    f = build_fusion(name, cfg, **DIMS)
+    f.fit_statistics(make_inputs(64, seed=99)["scene_obs"])  # a no-op for most variants
+    return f
 
 
 def _needed(f: Fusion, inputs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor | None]:
@@ -74,7 +76,8 @@ def test_missing_or_misshapen_input_is_an_error(name: str, cfg: PolicyConfig) ->
         f(**{**inputs, k: None})
     bad = {"phi_pixel": torch.zeros(B, T, N_S, C_LOW + 1),
            "phi_latent": torch.zeros(B, T, N_S + 1, C_LATENT),
-           "text_pooled": torch.zeros(B, D_TEXT + 1), "frame": torch.zeros(B, 3, 8, 8)}[k]
+           "text_pooled": torch.zeros(B, D_TEXT + 1), "frame": torch.zeros(B, 3, 8, 8),
+           "scene_obs": torch.zeros(B, 25)}[k]
     with pytest.raises(ValueError, match=k):
         f(**{**inputs, k: bad})
 
@@ -119,6 +122,7 @@ def test_world_model_inputs_untouched(name: str, upstream_grad: bool,
     src = {k: torch.randn(*raw[k].shape[:-1], 5, requires_grad=upstream_grad) for k in frozen}
     inputs = {k: frozen[k](src[k]) for k in frozen}
     inputs["frame"] = raw["frame"].requires_grad_(upstream_grad)
+    inputs["scene_obs"] = raw["scene_obs"].requires_grad_(upstream_grad)
     assert all(x.requires_grad == upstream_grad for x in inputs.values())
     before = {k: (x.detach().clone(), x._version) for k, x in inputs.items()}
     f = _build(name, cfg)

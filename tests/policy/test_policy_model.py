@@ -34,7 +34,8 @@ def _policy(variant: str, cfg: PolicyConfig | None = None, seed: int = 0) -> Pol
     g = torch.Generator().manual_seed(100)
     actions = torch.rand(64, ACTION_DIM, generator=g) * 1.2 - 0.6
     actions[:, GRIPPER_DIM] = torch.where(actions[:, 0] > 0, 1.0, -1.0)
-    p.fit_statistics(actions, torch.randn(32, STATE_DIM, generator=g) * 5)
+    p.fit_statistics(actions, torch.randn(32, STATE_DIM, generator=g) * 5,
+                     torch.randn(32, 24, generator=g))
     return p
 
 
@@ -124,7 +125,7 @@ def test_save_load_round_trip(name: str, tmp_path: Path) -> None:
 def test_policy_params_sections() -> None:
     d, s = load_params(PARAMS).policy, load_params(PARAMS, SMOKE).policy
     assert d.variants == ("concat", "cross_attn", "pixel_only", "latent_only", "none",
-                          "adaptive")
+                          "adaptive", "state")
     assert (d.lr, d.weight_decay, d.out) == (3e-4, 0.05, "models/policy")
     assert d.prediction == "sample" and PolicyConfig().prediction == "epsilon"  # eq. 7
     assert d.diffusion_steps_sample <= d.diffusion_steps_train and d.sampler == "ddim"
@@ -160,7 +161,8 @@ def test_profiles_build_every_variant(overlay: tuple[Path, ...]) -> None:
                  "phi_latent": torch.randn(1, clips.T, grid * grid, params.encoder.hidden_size),
                  "text_pooled": torch.randn(1, 384), "robot_obs": torch.randn(1, STATE_DIM),
                  "frame": torch.rand(1, 3, clips.image_size, clips.image_size),
+                 "scene_obs": torch.randn(1, 24),
                  "actions": torch.rand(1, clips.chunk_len, ACTION_DIM) * 2 - 1}
-            p.fit_statistics(x["actions"][0], x["robot_obs"])
+            p.fit_statistics(x["actions"][0], x["robot_obs"], torch.randn(4, 24))
             assert torch.isfinite(p.loss(x))
             assert p.eval().sample(x).shape == (1, clips.chunk_len, ACTION_DIM)

@@ -13,10 +13,13 @@ keyword arguments only,
 * ``phi_latent`` [B, T, N_s, C_latent]: Phi_latent (the latent world model's predictions);
 * ``text_pooled`` [B, D_text]: the instruction's pooled embedding;
 * ``frame`` [B, 3, H, W]: the current frame in [0, 1] (H = W = ``image_size``);
+* ``scene_obs`` [B, 24]: the simulator's privileged scene state (CALVIN's layout), read only by
+  the ``state`` diagnostic;
 
 and returns Phi_final [B, T', N_s, D] (D = ``cfg.dim``): T' = T for the variants that read a
 world model, T' = 1 for ``none`` (the current frame is one time step). The class attributes
-``needs_pixel``, ``needs_latent``, ``needs_text`` and ``needs_frame`` say which inputs a variant
+``needs_pixel``, ``needs_latent``, ``needs_text``, ``needs_frame`` and ``needs_scene`` say which
+inputs a variant
 reads; the others may be ``None``, so a planner or feature cache can skip the world models a
 variant does not use. Inputs are never modified in place, and the world models' parameters are
 not part of a fusion module (features come in as tensors).
@@ -29,6 +32,7 @@ not part of a fusion module (features come in as tensors).
 | ``latent_only`` | Phi'_latent (eq. 4) | ours |
 | ``none`` | tokens of a small CNN on the current frame (Diffusion Policy) | ours |
 | ``adaptive`` | per-token mix of Phi'_latent, Phi'_pixel gated by text + features | sec. 5 |
+| ``state`` | tokens of an MLP on the privileged ``scene_obs`` (no images): a diagnostic | ours |
 """
 
 from __future__ import annotations
@@ -44,7 +48,8 @@ from torch import nn
 from mowm.config import PolicyConfig
 from mowm.registry import Registry
 
-INPUTS = ("phi_pixel", "phi_latent", "text_pooled", "frame")
+INPUTS = ("phi_pixel", "phi_latent", "text_pooled", "frame", "scene_obs")
+SCENE_OBS_DIM = 24  # CALVIN's scene_obs
 
 
 class Fusion(nn.Module):
@@ -56,6 +61,7 @@ class Fusion(nn.Module):
     needs_latent: ClassVar[bool] = False
     needs_text: ClassVar[bool] = False
     needs_frame: ClassVar[bool] = False
+    needs_scene: ClassVar[bool] = False
 
     def __init__(self, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_text: int,
                  n_tokens: int, image_size: int) -> None:
@@ -67,15 +73,17 @@ class Fusion(nn.Module):
     @classmethod
     def needs(cls) -> tuple[str, ...]:
         """The ``forward`` inputs this variant reads (a subset of :data:`INPUTS`)."""
-        flags = (cls.needs_pixel, cls.needs_latent, cls.needs_text, cls.needs_frame)
+        flags = (cls.needs_pixel, cls.needs_latent, cls.needs_text, cls.needs_frame,
+                 cls.needs_scene)
         return tuple(k for k, f in zip(INPUTS, flags, strict=True) if f)
 
     def forward(self, *, phi_pixel: torch.Tensor | None = None,
                 phi_latent: torch.Tensor | None = None,
                 text_pooled: torch.Tensor | None = None,
-                frame: torch.Tensor | None = None) -> torch.Tensor:
+                frame: torch.Tensor | None = None,
+                scene_obs: torch.Tensor | None = None) -> torch.Tensor:
         given = {"phi_pixel": phi_pixel, "phi_latent": phi_latent, "text_pooled": text_pooled,
-                 "frame": frame}
+                 "frame": frame, "scene_obs": scene_obs}
         self._check(given)
         return self.fuse(**{k: given[k] for k in self.needs()})
 
@@ -83,9 +91,14 @@ class Fusion(nn.Module):
         """Phi_final from the inputs named by :meth:`needs` (checked by ``forward``)."""
         raise NotImplementedError
 
+    def fit_statistics(self, scene_obs: torch.Tensor | None) -> None:
+        """Normaliser statistics of the variant's own inputs from the training clips
+        (``scene_obs`` [N, 24] of their current frames); most variants have none."""
+
     def _check(self, given: dict[str, torch.Tensor | None]) -> None:
         want = {"phi_pixel": (4, self.c_low), "phi_latent": (4, self.c_latent),
-                "text_pooled": (2, self.d_text), "frame": (4, 3)}
+                "text_pooled": (2, self.d_text), "frame": (4, 3),
+                "scene_obs": (2, SCENE_OBS_DIM)}
         batch: int | None = None
         steps: int | None = None
         for k in self.needs():
@@ -153,5 +166,5 @@ def _register_all() -> None:
 
 _register_all()
 
-__all__ = ["FUSIONS", "INPUTS", "Fusion", "build_fusion", "check_variants", "projection",
-           "token_grid"]
+__all__ = ["FUSIONS", "INPUTS", "SCENE_OBS_DIM", "Fusion", "build_fusion", "check_variants",
+           "projection", "token_grid"]
