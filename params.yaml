@@ -5,9 +5,11 @@ base:
   profile: default
   threads: 2               # torch CPU threads of each stage: a param, so Snakemake, DVC and any
                            # --cores compute the same numbers (null: torch's default)
-  precision: fp32          # fp32 | bf16: autocast on the CPU's AMX units with fp32 master weights
+  precision: bf16          # fp32 | bf16: autocast on the CPU's AMX units with fp32 master weights
                            # and optimizer state (mowm.train.precision); each model stage and the
-                           # two caches may override it with their own `precision` key
+                           # two caches may override it with their own `precision` key. bf16 is
+                           # not worse for any stage at equal steps and faster for each (README,
+                           # experiments/results/precision_ab.md)
 
 sim:                       # the pybullet play table
   image_size: 64           # rgb_static is image_size x image_size

@@ -101,9 +101,9 @@ def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
                          c_latent=feats["phi_latent"].shape[-1], d_text=TEXT_DIM,
                          n_tokens=m["n_s"], image_size=c.image_size, T=c.T,
                          chunk=c.chunk_len).eval()
-            pol.fit_statistics(torch.randn(64, 7), torch.randn(64, 15))
+            pol.fit_statistics(torch.randn(64, 7), torch.randn(64, 15), torch.randn(64, 24))
             batch = {**feats, "frame": frame, "text_pooled": torch.randn(1, TEXT_DIM),
-                     "robot_obs": torch.randn(1, 15)}
+                     "robot_obs": torch.randn(1, 15), "scene_obs": torch.randn(1, 24)}
             inputs = {k: batch[k] for k in pol.fusion.needs()}
             with precision(pol_kind):
                 cond = pol.condition(batch)

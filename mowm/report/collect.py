@@ -25,9 +25,10 @@ from mowm.config import Params
 from mowm.eval.results import read_jsonl
 
 TRAINER_STATE = "trainer_state.json"  # the policy's trainer summary: holds its MLflow run id
-# Table 1's measured rows, in the paper's order of increasing fusion (names of policy.variants)
-TABLE1_ORDER = ("state", "none", "pixel_only", "latent_only", "cross_attn", "concat",
-                "adaptive")
+# Table 1's measured rows, in the paper's order of increasing fusion (names of policy.variants),
+# then the privileged-state diagnostic
+TABLE1_ORDER = ("none", "pixel_only", "latent_only", "cross_attn", "concat", "adaptive",
+                "state")
 LABELS = {
     "none": "no world model (current-frame CNN)",
     "pixel_only": "pixel WM features only",

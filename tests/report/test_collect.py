@@ -70,7 +70,7 @@ def test_missing_file_named(project, params: Params) -> None:  # noqa: ANN001
 def test_order_and_run_id(project, params: Params) -> None:  # noqa: ANN001
     root = project()
     assert table1_variants(params) == ["none", "pixel_only", "latent_only", "cross_attn",
-                                       "concat", "adaptive"]
+                                       "concat", "adaptive", "state"]
     state = root / "models" / "policy" / "default" / "concat" / "trainer_state.json"
     state.parent.mkdir(parents=True)
     state.write_text(json.dumps({"run_id": "abc123"}))

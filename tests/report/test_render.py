@@ -39,7 +39,8 @@ def test_render(project, params: Params) -> None:  # noqa: ANN001
     t1 = (out / "table1.md").read_text()
     lines = [ln for ln in t1.splitlines() if ln.startswith("| `")]
     assert [ln.split("|")[1].strip() for ln in lines] == [
-        "`none`", "`pixel_only`", "`latent_only`", "`cross_attn`", "`concat`", "`adaptive`"]
+        "`none`", "`pixel_only`", "`latent_only`", "`cross_attn`", "`concat`", "`adaptive`",
+        "`state`"]
     # concat is the 1st variant of policy.variants: chains completed [0, 5, 2, 0]
     concat = next(ln for ln in lines if ln.startswith("| `concat`"))
     assert "| 0.500 | 0.500 | 0.250 | 0.250 | 0.250 | 1.75 ± 1.18 |" in concat
