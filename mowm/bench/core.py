@@ -68,6 +68,20 @@ class Figure:
 
 
 @dataclass(frozen=True)
+class Timing:
+    """How long :func:`measure_rate` times each figure: ``seconds`` per repeat, ``repeats``."""
+
+    seconds: float
+    repeats: int
+
+    @classmethod
+    def of(cls, quick: bool, quick_setting: tuple[float, int], full: tuple[float, int]
+           ) -> Timing:
+        """``quick_setting`` with ``--quick``, else ``full`` (each ``(seconds, repeats)``)."""
+        return cls(*(quick_setting if quick else full))
+
+
+@dataclass(frozen=True)
 class Rate:
     """Rates (items per second) of several timed repeats."""
 

@@ -19,25 +19,14 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from mowm.bench.core import Figure, benchmark, measure_rate
+from mowm.bench.core import Figure, Timing, benchmark, measure_rate
 from mowm.config import Params
-
-
-@dataclass(frozen=True)
-class Settings:
-    seconds: float
-    repeats: int
-
-    @classmethod
-    def of(cls, quick: bool) -> Settings:
-        return cls(seconds=1.0, repeats=2) if quick else cls(seconds=4.0, repeats=3)
 
 
 def _encoder(params: Params) -> Any:
@@ -69,7 +58,7 @@ def _tokens(params: Params, n_s: int, dim: int, frames: int, tmp: Path) -> tuple
     return arr, "temporary memmap (no token cache yet)"
 
 
-def measure_training(params: Params, st: Settings, ceiling: float) -> list[Figure]:
+def measure_training(params: Params, st: Timing, ceiling: float) -> list[Figure]:
     from torch.utils.flop_counter import FlopCounterMode
 
     from mowm.encoders.vjepa import encode_frames
@@ -157,9 +146,9 @@ def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
     """All figures of ``mowm bench latent``."""
     from mowm.bench.peak import bf16_ceiling
 
-    st = Settings.of(bool(getattr(args, "quick", False)))
+    st = Timing.of(bool(getattr(args, "quick", False)), (1.0, 2), (4.0, 3))
     ceiling, fig = bf16_ceiling()
     return [fig, *measure_training(params, st, ceiling)]
 
 
-__all__ = ["Settings", "measure", "measure_training"]
+__all__ = ["measure", "measure_training"]

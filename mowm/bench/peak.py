@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import torch
 import torch.nn.functional as F
 
-from mowm.bench.core import Figure, benchmark, measure_rate
+from mowm.bench.core import Figure, Timing, benchmark, measure_rate
 from mowm.config import Params
 
 SQUARE = (256, 512, 1024, 2048, 4096)
@@ -34,14 +33,9 @@ CEILING_SIZES = (1024, 2048)  # the quick ceiling of the other benches: AMX peak
 DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
 
-@dataclass(frozen=True)
-class Settings:
-    seconds: float
-    repeats: int
-
-    @classmethod
-    def of(cls, quick: bool) -> Settings:
-        return cls(seconds=0.3, repeats=2) if quick else cls(seconds=1.0, repeats=3)
+def settings(quick: bool) -> Timing:
+    """The timing of each figure: 0.3 s x 2 with ``--quick``, else 1 s x 3."""
+    return Timing.of(quick, (0.3, 2), (1.0, 3))
 
 
 def count_flops(fn: Callable[[], Any]) -> int:
@@ -53,7 +47,7 @@ def count_flops(fn: Callable[[], Any]) -> int:
     return int(counter.get_total_flops())
 
 
-def gflops_figure(section: str, name: str, fn: Callable[[], Any], st: Settings,
+def gflops_figure(section: str, name: str, fn: Callable[[], Any], st: Timing,
                   **detail: Any) -> Figure:
     """GFLOP/s of ``fn`` (median and range over repeats)."""
     flops = count_flops(fn)
@@ -71,10 +65,10 @@ def matmul(m: int, k: int, n: int, dtype: torch.dtype) -> Callable[[], torch.Ten
     return lambda: a @ b
 
 
-def bf16_ceiling(st: Settings | None = None) -> tuple[float, Figure]:
+def bf16_ceiling(st: Timing | None = None) -> tuple[float, Figure]:
     """The bf16 ceiling on torch's current threads: the best median GFLOP/s of square bf16
     matmuls of :data:`CEILING_SIZES`, and its figure (section ``ceiling``)."""
-    st = st or Settings.of(True)
+    st = st or settings(True)
     figs = [gflops_figure("ceiling", f"bf16 matmul {n}x{n}", matmul(n, n, n, torch.bfloat16),
                           st, size=n) for n in CEILING_SIZES]
     best = max(figs, key=lambda f: f.value)
@@ -110,7 +104,7 @@ def model_shapes(params: Params) -> list[tuple[str, int, int, int]]:
     ]
 
 
-def attention_figures(params: Params, st: Settings) -> list[Figure]:
+def attention_figures(params: Params, st: Timing) -> list[Figure]:
     """SDPA forward + backward at the policy head's cross-attention shape."""
     from mowm.train.precision import fp32_sdpa
 
@@ -142,7 +136,7 @@ def attention_figures(params: Params, st: Settings) -> list[Figure]:
                    "threads; SDPA in bf16")
 def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
     """All figures of ``mowm bench peak``."""
-    st = Settings.of(bool(getattr(args, "quick", False)))
+    st = settings(bool(getattr(args, "quick", False)))
     sizes = SQUARE[:4] if args.quick else SQUARE
     all_threads = torch.get_num_threads()
     figs: list[Figure] = []
@@ -173,5 +167,5 @@ def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
     return figs
 
 
-__all__ = ["Settings", "attention_figures", "bf16_ceiling", "ceiling_fraction", "count_flops",
+__all__ = ["settings", "attention_figures", "bf16_ceiling", "ceiling_fraction", "count_flops",
            "gflops_figure", "matmul", "measure", "model_shapes"]

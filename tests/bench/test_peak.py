@@ -7,12 +7,13 @@ from pathlib import Path
 
 import torch
 
-from mowm.bench.peak import Settings, bf16_ceiling, count_flops, matmul, model_shapes
+from mowm.bench.core import Timing
+from mowm.bench.peak import bf16_ceiling, count_flops, matmul, model_shapes
 from mowm.cli import main
 from mowm.config import load_params
 
 ROOT = Path(__file__).resolve().parents[2]
-TINY = Settings(seconds=0.02, repeats=1)
+TINY = Timing(seconds=0.02, repeats=1)
 
 
 def test_flops_of_a_matmul_are_counted_not_guessed() -> None:
@@ -40,7 +41,7 @@ def test_bench_peak_end_to_end(tmp_path: Path, monkeypatch) -> None:
     import mowm.bench.peak as peak
 
     monkeypatch.setattr(peak, "SQUARE", (128, 256))
-    monkeypatch.setattr(peak.Settings, "of", classmethod(lambda cls, quick: TINY))
+    monkeypatch.setattr(peak, "settings", lambda quick: TINY)
     out = tmp_path / "peak.json"
     assert main(["bench", "peak", "--params", str(ROOT / "params.yaml"), "--quick",
                  "--json", str(out)]) == 0
