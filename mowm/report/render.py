@@ -55,7 +55,7 @@ def build_context(params: Params, *, tracking: bool = True) -> dict[str, Any]:
     """Everything the templates show (reads every results file; raises on a missing one)."""
     from mowm.report.collect import collect_rows, git_commit
     from mowm.report.paper import load_paper_results
-    from mowm.report.runs import open_client, run_ref
+    from mowm.report.runs import display_uri, open_client, run_ref
     from mowm.tracking import tracking_uri
 
     rows = collect_rows(params)
@@ -67,7 +67,7 @@ def build_context(params: Params, *, tracking: bool = True) -> dict[str, Any]:
     ablation = [(p, by_variant.get(p.variant)) for p in paper.table2]
     seeds = sorted({len(r.seeds) or 1 for r in rows})
     return {"params": params, "rows": rows, "paper": paper, "ablation": ablation,
-            "runs": runs, "tracking_uri": uri, "client": client,
+            "runs": runs, "tracking_uri": display_uri(uri), "client": client,
             "commit": git_commit(ignore=(report_dir(params),)),
             "chains": sorted({r.num_sequences for r in rows}), "seeds": seeds,
             "reference": next((p for p in paper.table1 if p.method == "MoWM"), None)}

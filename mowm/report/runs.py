@@ -41,6 +41,20 @@ def run_url(uri: str, run_id: str, experiment_id: str | None) -> str:
     return f"{ui_base(uri)}#/experiments/{experiment_id}/runs/{run_id}"
 
 
+def display_uri(uri: str, root: Path | None = None) -> str:
+    """``uri`` as a committed report shows it: a sqlite store inside the project (``root``,
+    default the working directory) as a path relative to it, so the report names no machine
+    path and its ``mlflow ui --backend-store-uri`` command works in any clone; others as
+    they are."""
+    if not uri.startswith("sqlite:///"):
+        return uri
+    db = Path(uri.removeprefix("sqlite:///"))
+    try:
+        return f"sqlite:///{db.resolve().relative_to((root or Path.cwd()).resolve())}"
+    except ValueError:
+        return uri
+
+
 def store_exists(uri: str) -> bool:
     """False for a sqlite URI whose database file is absent (MLflow would create it)."""
     if uri.startswith("sqlite:///"):

@@ -30,3 +30,13 @@ def test_history(tmp_path) -> None:  # noqa: ANN001
     assert loss_history(None, "r1") == []
     assert open_client(f"sqlite:///{tmp_path / 'absent.db'}") is None
     assert not (tmp_path / "absent.db").exists()
+
+
+def test_display_uri_names_no_machine_path(tmp_path) -> None:  # noqa: ANN001
+    from mowm.report.runs import display_uri
+
+    db = tmp_path / "mlflow.db"
+    assert display_uri(f"sqlite:///{db}", root=tmp_path) == "sqlite:///mlflow.db"
+    outside = f"sqlite:///{tmp_path.parent / 'elsewhere.db'}"
+    assert display_uri(outside, root=tmp_path) == outside  # not ours to shorten
+    assert display_uri("http://mlflow:5000") == "http://mlflow:5000"
