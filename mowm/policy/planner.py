@@ -79,6 +79,7 @@ class MoWMPlanner:
     def plan(self, obs: dict, instruction: str) -> np.ndarray:
         """A fresh action chunk [chunk, 7] for ``obs`` under ``instruction``."""
         from mowm.data.clips import resize_image
+        from mowm.train.precision import precision
 
         robot_obs = np.asarray(obs["robot_obs"], dtype=np.float32)
         batch: dict[str, torch.Tensor] = {}
@@ -91,8 +92,6 @@ class MoWMPlanner:
             batch["scene_obs"] = torch.from_numpy(np.asarray(obs["scene_obs"], np.float32))[None]
         batch["text_pooled"] = self.wm.text_inputs([instruction])[2]
         batch["robot_obs"] = torch.from_numpy(robot_obs)[None]
-        from mowm.train.precision import precision
-
         with precision(self.precision, self.device):
             chunk = self.policy.sample(batch, generator=self._generator(robot_obs), snap=True)
         return chunk[0].float().cpu().numpy().astype(np.float64)

@@ -10,10 +10,11 @@ of the pipeline runs under:
   the region; AdamW updates the fp32 master weights). Losses are reduced in fp32 (autocast's
   fp32 ops: ``mse_loss``, ``layer_norm``, softmax, ...).
 
-On CPU, torch's fused attention kernel is 4-15x slower in bf16 than in fp32 at our shapes
-(forward + backward, one thread, torch 2.13: [32, 4, 16 x 67, 32] 17.1 ms vs 2.3 ms; math
-backend 5.1 ms; the same kernel on inputs upcast to fp32 3.8 ms: ``/tmp`` probes recorded in
-``mowm bench peak``'s ``attention`` section). So under ``bf16`` on CPU,
+On CPU, torch's fused attention kernel is several times slower in bf16 than in fp32 at our
+shapes: forward + backward at the policy head's cross-attention shape ([32, 4, 16, 32] queries
+over [32, 4, 67, 32] keys), one thread, torch 2.13, idle: 10.8 ms in bf16 against 1.9 ms in
+fp32, and 2.4 ms for the fp32 kernel on inputs upcast from bf16 (``mowm bench peak``, section
+``attention``; ``experiments/results/bench_peak.md``). So under ``bf16`` on CPU,
 ``torch.nn.functional.scaled_dot_product_attention`` is routed, for the duration of the
 context, through :func:`fp32_sdpa`, which upcasts bf16 inputs, runs the fp32 kernel and casts
 the result back. That covers our own blocks and the libraries' (diffusers' attention processors
