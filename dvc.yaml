@@ -199,6 +199,7 @@ stages:
         - ${features.root}/${base.profile}
         - ${text.root}/${base.profile}/text_embeddings.npz
         - mowm/policy/__init__.py
+        - mowm/policy/blocks.py
         - mowm/policy/data.py
         - mowm/policy/features.py
         - mowm/policy/head.py
@@ -287,12 +288,14 @@ stages:
       - results/eval/mowm_latent_only_${eval.scene}
       - results/eval/mowm_none_${eval.scene}
       - results/eval/mowm_adaptive_${eval.scene}
+      - results/eval/mowm_state_${eval.scene}
       - ${policy.out}/${base.profile}/concat
       - ${policy.out}/${base.profile}/cross_attn
       - ${policy.out}/${base.profile}/pixel_only
       - ${policy.out}/${base.profile}/latent_only
       - ${policy.out}/${base.profile}/none
       - ${policy.out}/${base.profile}/adaptive
+      - ${policy.out}/${base.profile}/state
       - ${pixel_wm.viz_out}/${base.profile}
       - ${latent_decoder.out}/${base.profile}
       - mowm/report
@@ -333,9 +336,11 @@ metrics:
   - ${policy.out}/${base.profile}/latent_only/metrics.json
   - ${policy.out}/${base.profile}/none/metrics.json
   - ${policy.out}/${base.profile}/adaptive/metrics.json
+  - ${policy.out}/${base.profile}/state/metrics.json
   - results/eval/mowm_concat_${eval.scene}/results.json
   - results/eval/mowm_cross_attn_${eval.scene}/results.json
   - results/eval/mowm_pixel_only_${eval.scene}/results.json
   - results/eval/mowm_latent_only_${eval.scene}/results.json
   - results/eval/mowm_none_${eval.scene}/results.json
   - results/eval/mowm_adaptive_${eval.scene}/results.json
+  - results/eval/mowm_state_${eval.scene}/results.json
