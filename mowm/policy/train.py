@@ -55,6 +55,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     from mowm.tracking import record_model
     from mowm.train import TrainConfig, Trainer, seed_everything
     from mowm.train.checkpoint import write_json_atomic
+    from mowm.train.precision import precision
 
     check_variants([variant])
     if variant not in params.policy.variants:
@@ -101,7 +102,8 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
                          tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
                          track=track, progress=progress).fit()
         if last.get("step") != result.step:
-            eval_fn(model, result.step)
+            with precision(train_cfg.precision):  # as the trainer's own evaluations
+                eval_fn(model, result.step)
         metrics = {**last["metrics"], "step": result.step, "train_loss": result.loss,
                    "parameters": n_params}
         save_policy(model, tmp, {"world_models": hashes, "profile": params.base.profile})

@@ -105,6 +105,7 @@ def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
     from mowm.tracking import record_model
     from mowm.train import TrainConfig, Trainer, seed_everything
     from mowm.train.checkpoint import TRAINER_FILE, write_json_atomic
+    from mowm.train.precision import precision
     from mowm.world_models.pixel import CONFIG_FILE, PixelWorldModel, write_model_config
     from mowm.world_models.pixel_data import PixelClips
 
@@ -143,7 +144,8 @@ def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
                          tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
                          track=track, progress=progress).fit()
         if last.get("step") != result.step:  # resumed past the end: no final eval ran
-            eval_fn(model, result.step)
+            with precision(train_cfg.precision):  # as the trainer's own evaluations
+                eval_fn(model, result.step)
         metrics = {**last["metrics"], "step": result.step, "train_loss": result.loss}
         write_model_config(model, tmp, extra)
         state = json.loads((tmp / TRAINER_FILE).read_text())
