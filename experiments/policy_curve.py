@@ -64,7 +64,8 @@ def mowm(d: Path, *args: str) -> tuple[str, float]:
 
 def run_arm(run_dir: Path, work: Path, variant: str, steps: int, seed: int, scenes: list[str],
             chains: int, extra: str, tag: str) -> list[dict[str, Any]]:
-    d = work / f"{variant}-{tag + '-' if tag else ''}{steps}-s{seed}"
+    slug = "".join(ch if ch.isalnum() else "_" for ch in tag)
+    d = work / f"{variant}-{slug + '-' if slug else ''}{steps}-s{seed}"
     prepare(run_dir, d, variant, steps, seed, extra)
     _, train_s = mowm(d, "train-policy", "--variant", variant, "--no-progress")
     m = json.loads((d / "models" / "policy" / "default" / variant / "metrics.json").read_text())
@@ -127,8 +128,9 @@ def main() -> None:
     if args.summary:
         print(summary(args.summary))
         return
-    if args.run_dir is None or not (args.run_dir / "data" / "features").is_dir():
-        p.error("--run-dir must be a finished DAG's working directory (data/features, models/)")
+    if args.run_dir is None or not (args.run_dir / "data" / "clips").is_dir():
+        p.error("--run-dir must be a DAG's working directory (data/clips, data/text; "
+                "data/features and models/ for the world-model variants)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     jobs = [(v, s, seed) for s in args.steps for v in args.variants for seed in args.seeds]
     scenes = [*args.seen, *args.unseen]

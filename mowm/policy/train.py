@@ -50,12 +50,12 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     from mowm.policy import Policy, save_policy
     from mowm.policy.data import PolicyClips
     from mowm.policy.features import FeatureCache, features_dir
-    from mowm.policy.fusion import check_variants
+    from mowm.policy.fusion import FUSIONS, check_variants
     from mowm.policy.normalize import clip_statistics
     from mowm.tracking import record_model
     from mowm.train import TrainConfig, Trainer, seed_everything
     from mowm.train.checkpoint import write_json_atomic
-    from mowm.train.precision import precision
+    from mowm.train.precision import precision, stage_precision
 
     check_variants([variant])
     if variant not in params.policy.variants:
@@ -63,16 +63,20 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     t0 = time.perf_counter()
     cfg, clips = params.policy, params.clips
     text = load_text_embeddings(text_file(params))
-    feats = FeatureCache(features_dir(params, "training"))
-    shapes = feats.meta["shapes"]
+    fusion = FUSIONS.get(variant)
+    if fusion.needs_pixel or fusion.needs_latent:
+        feats = FeatureCache(features_dir(params, "training"))
+        shapes, hashes = feats.meta["shapes"], feats.meta["hashes"]
+    else:  # `none` and `state` read no world model: no feature cache needed
+        shapes = {}
+        hashes = {"precision": stage_precision(params.base, params.features)}
     c_low = shapes["phi_pixel"][-1] if "phi_pixel" in shapes else 1
     c_latent = shapes["phi_latent"][-1] if "phi_latent" in shapes else 1
-    n_tokens = next(iter(shapes.values()))[2]
+    n_tokens = next(iter(shapes.values()))[2] if shapes else params.tokens.grid ** 2
     seed_everything(params.base.seed)
     model = Policy(cfg, variant, c_low=c_low, c_latent=c_latent, d_text=text.dim,
                    n_tokens=n_tokens, image_size=clips.image_size, T=clips.T,
                    chunk=clips.chunk_len)
-    hashes = feats.meta["hashes"]
     train = PolicyClips(clips_split(params, "training"), features_dir(params, "training"), text,
                         model.needs(), hashes=hashes)
     val = PolicyClips(clips_split(params, "validation"), features_dir(params, "validation"),
