@@ -37,11 +37,20 @@ eval:                      # CALVIN-protocol evaluation (`mowm eval`)
   video_size: 128
   sequences_seed: 0
 
-rollout:                   # `mowm rollout-policy`: each policy variant's CALVIN rollouts on eval.scene
+rollout:                   # `mowm rollout-policy`: CALVIN rollouts, --split unseen | seen
   seeds: [0, 1, 2]         # per seed its own chains (same for every variant) and sampler noise
   num_sequences: 16        # chains per seed
   ep_len: 270              # max steps per subtask; 99 % of the expert's successes take <= 263
   videos: 2                # mp4s of the first chains of the first seed
+  seen_scenes: [A, B, C]   # `--split seen`: chain i of a seed on seen_scenes[i % 3] (the
+                           # training scenes, from initial states no training episode used)
+
+eval_tasks:                # `mowm eval-tasks`: single-task success (the per-task table)
+  scenes: [A, B, C]        # the seen training scenes, from states no training episode used
+  tasks: null              # null: all 34 CALVIN tasks
+  starts: 1                # per task and scene (34 tasks x 3 scenes)
+  ep_len: 270
+  workers: 2
 
 sim_report:                # `mowm sim report`: expert success per task and scene
   starts: 20
@@ -142,9 +151,12 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
   dim: 128                 # D, the shared width of eq. 4
   fusion_heads: 4          # cross_attn
   frame_channels: [32, 64] # `none`: current-frame CNN, one stride-2 conv per entry
-  head_width: 128          # the denoiser transformer over the action chunk
+  head: transformer        # eps_theta: transformer (a token per action) | mlp (FiLM MLP)
+  head_width: 128          # the denoiser's width
   head_depth: 3
   head_heads: 4
+  head_global: false       # the condition's summary (state, text, mean token) added to the
+                           # timestep embedding of every action token, besides cross-attention
   ffn_mult: 4.0
   dropout: 0.0
   diffusion_steps_train: 100  # diffusers DDPMScheduler (training)

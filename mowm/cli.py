@@ -28,6 +28,7 @@ COMMAND_MODULES = (
     "mowm.sim.report",
     "mowm.eval.rollout",
     "mowm.eval.seeded",
+    "mowm.eval.tasks",
     "mowm.report.render",
     "mowm.bench",
     "mowm.ui",

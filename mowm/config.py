@@ -23,6 +23,7 @@ from mowm.config_sections import (  # noqa: F401 (re-exported)
     DataConfig,
     EncoderConfig,
     EvalConfig,
+    EvalTasksConfig,
     FeaturesConfig,
     LatentDecoderConfig,
     LatentWMConfig,
@@ -51,6 +52,7 @@ class Params:
     eval: EvalConfig = field(default_factory=EvalConfig)
     sim_report: SimReportConfig = field(default_factory=SimReportConfig)
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
+    eval_tasks: EvalTasksConfig = field(default_factory=EvalTasksConfig)
     clips: ClipsConfig = field(default_factory=ClipsConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     text: TextConfig = field(default_factory=TextConfig)
@@ -110,8 +112,9 @@ def _build(cls: type, raw: dict, prefix: str) -> Any:
         t = hints[f.name]
         if dataclasses.is_dataclass(t):
             v = _build(t, v, f"{prefix}{f.name}.")
-        elif typing.get_origin(t) is tuple:
-            v = tuple(v)
+        elif typing.get_origin(t) is tuple or (
+                v is not None and any(typing.get_origin(a) is tuple for a in typing.get_args(t))):
+            v = tuple(v)  # tuple[...] and tuple[...] | None
         kwargs[f.name] = v
     return cls(**kwargs)
 

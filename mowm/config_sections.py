@@ -85,7 +85,8 @@ class EvalConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class RolloutConfig:
-    """``rollout-policy``: a trained policy's CALVIN-protocol rollouts on ``eval.scene``.
+    """``rollout-policy``: a trained policy's CALVIN-protocol rollouts on ``eval.scene``
+    (``--split unseen``) or on ``seen_scenes`` (``--split seen``).
 
     Per seed, ``num_sequences`` chains drawn with that seed (the sequences seed, so every
     variant meets the same chains) and the planner's sampler noise seeded by it; the other
@@ -96,10 +97,30 @@ class RolloutConfig:
     num_sequences: int = 16  # chains per seed
     ep_len: int = 270  # max steps per subtask (CALVIN's 360 is ``eval.ep_len``)
     videos: int = 2  # mp4s of the first chains of the first seed
+    seen_scenes: tuple[str, ...] = ("A", "B", "C")  # `--split seen`: the training scenes
 
     def __post_init__(self) -> None:
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ParamsError("rollout.seeds: must be a non-empty list of distinct seeds")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EvalTasksConfig:
+    """``eval-tasks``: single-task success, every task from ``starts`` fresh valid states per
+    scene of ``scenes`` (the seen training scenes by default), ``ep_len`` steps each."""
+
+    scenes: tuple[str, ...] = ("A", "B", "C")
+    tasks: tuple[str, ...] | None = None  # None: all 34 CALVIN tasks
+    starts: int = 1  # per task and scene
+    ep_len: int = 270
+    workers: int = 2
+
+    def __post_init__(self) -> None:
+        from mowm.sim.tasks import TASK_NAMES
+
+        unknown = sorted(set(self.tasks or ()) - set(TASK_NAMES))
+        if unknown:
+            raise ParamsError(f"eval_tasks.tasks: unknown task(s) {', '.join(unknown)}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -294,9 +315,11 @@ class PolicyConfig(TrainSection):
     dim: int = 128  # D: the shared embedding width of eq. 4
     fusion_heads: int = 4  # cross_attn
     frame_channels: tuple[int, ...] = (32, 64)  # `none`: the current-frame CNN (stride 2 each)
-    head_width: int = 128  # the denoiser transformer
+    head: str = "transformer"  # eps_theta's network: transformer | mlp (mowm.policy.denoisers)
+    head_width: int = 128  # the denoiser's width
     head_depth: int = 3
     head_heads: int = 4
+    head_global: bool = False  # the condition's summary also added to the timestep embedding
     ffn_mult: float = 4.0
     dropout: float = 0.0
     diffusion_steps_train: int = 100  # DDPMScheduler (training, eq. 7)
@@ -327,6 +350,8 @@ class PolicyConfig(TrainSection):
             raise ParamsError(f"policy.threads: {self.threads} must be >= 1 (or null)")
         if self.prediction not in ("epsilon", "sample"):
             raise ParamsError(f"policy.prediction: {self.prediction!r} is not epsilon|sample")
+        if self.head not in ("transformer", "mlp"):
+            raise ParamsError(f"policy.head: {self.head!r} is not transformer|mlp")
         if self.execute_steps < 1:
             raise ParamsError("policy.execute_steps: must be >= 1")
 
@@ -404,6 +429,6 @@ class FeaturesConfig:
 
 
 __all__ = ["PRECISIONS", "ParamsError", "BaseConfig", "SimConfig", "DataConfig", "EvalConfig",
-           "RolloutConfig", "SimReportConfig", "ClipsConfig", "TrackingConfig", "TrainSection",
+           "RolloutConfig", "EvalTasksConfig", "SimReportConfig", "ClipsConfig", "TrackingConfig", "TrainSection",
            "TextConfig", "EncoderConfig", "PretrainEncoderConfig", "TokensConfig", "LatentWMConfig",
            "LatentDecoderConfig", "PolicyConfig", "PixelWMConfig", "FeaturesConfig"]

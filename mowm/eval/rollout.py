@@ -83,11 +83,13 @@ def _run_pool(spec: WorkerSpec, chains: Sequence[Chain], todo: Sequence[int], wo
 def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None,
              num_sequences: int | None = None, workers: int | None = None,
              out: str | Path | None = None, sequences_dir: str | Path = SEQUENCES_DIR,
-             progress: bool = True) -> dict[str, Any]:
+             indices: Sequence[int] | None = None, progress: bool = True) -> dict[str, Any]:
     """Evaluate ``policy`` on the CALVIN chains of ``scene``; returns the summary it writes.
 
     ``scene``, ``num_sequences`` and ``workers`` default to ``params.eval``; ``out`` to
-    :func:`default_out`. Chains already in ``<out>/results.jsonl`` are not run again.
+    :func:`default_out`. ``indices``: only these chains of the sequences file (default all;
+    the seen split spreads one file's chains over three scenes). Chains already in
+    ``<out>/results.jsonl`` are not run again.
 
     Raises:
         KeyError: unknown policy.
@@ -114,8 +116,11 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
                       video_size=ev.video_size, video_dir=str(out / "videos"))
     t0 = time.perf_counter()
     with ResultsLog(out / "results.jsonl", header) as log:
-        todo = [i for i in range(len(chains)) if i not in log.chains]
-        bar = tqdm(total=len(chains), initial=len(chains) - len(todo), unit="chain",
+        wanted = range(len(chains)) if indices is None else sorted(set(indices))
+        if any(not 0 <= i < len(chains) for i in wanted):
+            raise ValueError(f"chain indices outside the {len(chains)} chains of {seq_path}")
+        todo = [i for i in wanted if i not in log.chains]
+        bar = tqdm(total=len(wanted), initial=len(wanted) - len(todo), unit="chain",
                    desc=f"eval {policy} {scene}", disable=not progress, file=sys.stderr)
         n_workers = min(workers, len(todo))
         records = (_run_serial(spec, chains, todo) if n_workers <= 1
@@ -128,10 +133,10 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
                 bar.set_postfix(avg_len=f"{sum(r['completed'] for r in done) / len(done):.2f}")
         finally:
             bar.close()
-        finished = [log.chains[i] for i in sorted(log.chains)]
+        finished = [log.chains[i] for i in sorted(log.chains) if i in wanted]
     summary = summarize(finished, ev.chain_length)
     summary.update(policy=policy, scene=scene, ep_len=ev.ep_len, chain_length=ev.chain_length,
-                   sequences=str(seq_path), workers=workers, resumed=len(chains) - len(todo),
+                   sequences=str(seq_path), workers=workers, resumed=len(wanted) - len(todo),
                    elapsed_s=round(time.perf_counter() - t0, 2),
                    chain_seconds=round(sum(r.get("seconds", 0.0) for r in finished), 2))
     atomic_write_json(out / "results.json", summary)

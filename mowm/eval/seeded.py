@@ -1,11 +1,17 @@
 """``mowm rollout-policy``: a trained policy's CALVIN-protocol rollouts over several seeds.
 
+Two splits (``--split``): ``unseen`` is the paper's ABC->D, chains on ``eval.scene``; ``seen``
+runs chains on the training scenes ``rollout.seen_scenes`` (the D->D analogue: the scenes are
+seen, the initial states and chains are new: no training episode started from them), chain
+``i`` of a seed's file on scene ``seen_scenes[i % len(seen_scenes)]``.
+
 For every seed of ``rollout.seeds`` the evaluator (:func:`mowm.eval.rollout.evaluate`) runs
 ``rollout.num_sequences`` chains drawn with that seed as the sequences seed (so every variant
 meets the same chains) and with the planner's sampler noise seeded by it, up to
-``rollout.ep_len`` steps per subtask, into ``<out>/seed_<s>/`` (its own resumable
-``results.jsonl``). ``<out>/results.json`` then pools all chains into CALVIN's metrics
-(sr1..sr5, avg len, per task) and adds the per-seed rows and their spread::
+``rollout.ep_len`` steps per subtask, into ``<out>/seed_<s>/`` (``seen``:
+``<out>/seed_<s>/<scene>/``; each its own resumable ``results.jsonl``). ``<out>/results.json``
+then pools all chains into CALVIN's metrics (sr1..sr5, avg len, per task) and adds the
+per-seed rows and their spread::
 
     "seeds": [{"seed": 0, "num_sequences": 16, "sr1": ..., "avg_len": ...}, ...],
     "avg_len_seed_std": 0.12,   # std over the seeds' avg len (ddof 1)
@@ -43,15 +49,41 @@ def seed_dir(out: str | Path, seed: int) -> Path:
     return Path(out) / f"seed_{seed}"
 
 
+SPLITS = ("unseen", "seen")
+
+
+def split_scenes(params: Params, split: str) -> tuple[str, ...]:
+    """The scenes of ``split``: (``eval.scene``,) or ``rollout.seen_scenes``."""
+    if split not in SPLITS:
+        raise ValueError(f"split {split!r} is not one of {SPLITS}")
+    return (params.eval.scene,) if split == "unseen" else tuple(params.rollout.seen_scenes)
+
+
+def scene_dirs(out: str | Path, seed: int, split: str, scenes: tuple[str, ...]
+               ) -> dict[str, Path]:
+    """Each scene's evaluation folder of one seed: ``seed_<s>`` (unseen), ``seed_<s>/<scene>``."""
+    d = seed_dir(out, seed)
+    return {scenes[0]: d} if split == "unseen" else {sc: d / sc for sc in scenes}
+
+
 def _chains(path: Path) -> list[dict]:
     records, _ = read_jsonl(path)
     return [r for r in records if r.get("kind") == "chain"]
 
 
-def pool(params: Params, per_seed: dict[int, dict[str, Any]], out: Path) -> dict[str, Any]:
+def seed_records(out: str | Path, seed: int, split: str, scenes: tuple[str, ...]) -> list[dict]:
+    """The chain records of one seed (every scene of the split), by chain index."""
+    recs = [r for d in scene_dirs(out, seed, split, scenes).values()
+            for r in _chains(d / "results.jsonl")]
+    return sorted(recs, key=lambda r: int(r["index"]))
+
+
+def pool(params: Params, per_seed: dict[int, dict[str, Any]], out: Path,
+         split: str = "unseen") -> dict[str, Any]:
     """The pooled summary of the seeds' ``results.jsonl`` files, with per-seed rows and spread."""
     ev, ro = params.eval, params.rollout
-    records = [r for s in per_seed for r in _chains(seed_dir(out, s) / "results.jsonl")]
+    scenes = split_scenes(params, split)
+    records = [r for s in per_seed for r in seed_records(out, s, split, scenes)]
     summary = summarize(records, ev.chain_length)
     done = [r["completed"] for r in records]
     keys = ["num_sequences", *(f"sr{i}" for i in range(1, ev.chain_length + 1)), "avg_len"]
@@ -59,7 +91,7 @@ def pool(params: Params, per_seed: dict[int, dict[str, Any]], out: Path) -> dict
     lens = [row["avg_len"] for row in rows]
     first = next(iter(per_seed.values()))
     summary.update(
-        policy=first["policy"], scene=first["scene"], ep_len=ro.ep_len,
+        policy=first["policy"], scene=",".join(scenes), split=split, ep_len=ro.ep_len,
         chain_length=ev.chain_length, seeds=rows,
         avg_len_seed_std=round(statistics.stdev(lens), 4) if len(lens) > 1 else 0.0,
         avg_len_sem=(round(statistics.stdev(done) / math.sqrt(len(done)), 4)
@@ -69,21 +101,32 @@ def pool(params: Params, per_seed: dict[int, dict[str, Any]], out: Path) -> dict
     return summary
 
 
-def evaluate_seeds(params: Params, policy: str, out: str | Path, *,
+def evaluate_seeds(params: Params, policy: str, out: str | Path, *, split: str = "unseen",
                    sequences_dir: str | Path = SEQUENCES_DIR,
                    progress: bool = True) -> dict[str, Any]:
-    """Evaluate ``policy`` once per seed of ``rollout.seeds``, then write the pooled summary to
-    ``<out>/results.json`` and return it. Seeds already finished are resumed, not rerun."""
+    """Evaluate ``policy`` once per seed of ``rollout.seeds`` on ``split``, then write the pooled
+    summary to ``<out>/results.json`` and return it. Seeds already finished are resumed."""
     from mowm.eval.rollout import evaluate
 
     out = Path(out)
+    scenes = split_scenes(params, split)
+    n = params.rollout.num_sequences
     t0 = time.perf_counter()
     per_seed: dict[int, dict[str, Any]] = {}
     for i, seed in enumerate(params.rollout.seeds):
-        per_seed[seed] = evaluate(seed_params(params, seed, i == 0), policy,
-                                  out=seed_dir(out, seed), sequences_dir=sequences_dir,
-                                  progress=progress)
-    summary = pool(params, per_seed, out)
+        sp = seed_params(params, seed, i == 0)
+        parts = []
+        for j, (scene, d) in enumerate(scene_dirs(out, seed, split, scenes).items()):
+            idx = range(j, n, len(scenes))
+            if len(idx):
+                parts.append(evaluate(sp, policy, scene=scene, out=d, indices=idx,
+                                      sequences_dir=sequences_dir, progress=progress))
+        recs = seed_records(out, seed, split, scenes)
+        per_seed[seed] = {**summarize(recs, params.eval.chain_length), "policy": policy,
+                          "scene": ",".join(scenes),
+                          "elapsed_s": sum(p["elapsed_s"] for p in parts),
+                          "chain_seconds": sum(p["chain_seconds"] for p in parts)}
+    summary = pool(params, per_seed, out, split)
     summary["wall_s"] = round(time.perf_counter() - t0, 2)
     atomic_write_json(out / "results.json", summary)
     return summary
@@ -100,8 +143,10 @@ def run(args: argparse.Namespace, params: Params) -> int:
               file=sys.stderr)
         return 2
     policy = f"{PREFIX}{args.variant}"
-    out = Path(args.out) if args.out else default_out(policy, params.eval.scene)
-    summary = evaluate_seeds(params, policy, out, progress=not args.no_progress)
+    where = params.eval.scene if args.split == "unseen" else "seen"
+    out = Path(args.out) if args.out else default_out(policy, where)
+    summary = evaluate_seeds(params, policy, out, split=args.split,
+                             progress=not args.no_progress)
     for row in summary["seeds"]:
         print(f"seed {row['seed']}: {row['num_sequences']} chains, avg_len {row['avg_len']:.2f}")
     print(f"{summary['num_sequences']} chains of {policy} on scene {summary['scene']} "
@@ -120,7 +165,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               description=__doc__.splitlines()[0])
     add_params_arg(p)
     p.add_argument("--variant", required=True, help="a fusion variant of policy.variants")
+    p.add_argument("--split", choices=SPLITS, default="unseen",
+                   help="unseen: eval.scene (ABC->D); seen: rollout.seen_scenes")
     p.add_argument("--out", default=None,
-                   help="output folder (default: results/eval/mowm_<variant>_<eval.scene>)")
+                   help="output folder (default: results/eval/mowm_<variant>_<eval.scene>, "
+                        "--split seen: results/eval/mowm_<variant>_seen)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -38,10 +38,11 @@ from mowm.train.checkpoint import save_model_atomic, write_json_atomic
 FORMAT = "mowm-policy/1"
 CONFIG_FILE = "model_config.json"
 MODEL_FILE = "model.safetensors"
-ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head_width", "head_depth", "head_heads",
-             "ffn_mult", "dropout", "diffusion_steps_train", "diffusion_steps_sample",
-             "sampler", "beta_schedule", "execute_steps", "prediction")
-ARCH_DEFAULTS = {"prediction": "epsilon"}  # keys a model saved before they existed lacks
+ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "head_depth",
+             "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
+             "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction")
+# keys a model saved before they existed lacks
+ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False}
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 

@@ -65,14 +65,45 @@ class PolicyClips(Dataset):
             item[s] = torch.from_numpy(np.asarray(self.features.arrays[s][i], dtype=np.float32))
         return item
 
+    def __getitems__(self, indices: list[int]) -> dict[str, torch.Tensor]:
+        """Items ``indices`` stacked, read with one fancy index per array (what a DataLoader
+        with :func:`collate_batch` fetches: the same tensors as stacking ``self[i]``)."""
+        ix = np.asarray(indices, dtype=np.int64)
+        if len(ix) and (ix.min() < 0 or ix.max() >= self.n):
+            raise IndexError(f"clip indices outside 0..{self.n - 1}")
+        c = self.clips.clips[ix]
+        idx = self.clips.index
+        rows = idx["clip_frame_rows"][c]  # [B, T+1]
+        out: dict[str, torch.Tensor] = {
+            "text_pooled": torch.from_numpy(self.pooled[self.text_rows[ix]].copy()),
+            "robot_obs": torch.from_numpy(idx["robot_obs"][rows[:, 0]].astype(np.float32)),
+            "actions": torch.from_numpy(idx["actions"][c].astype(np.float32)),
+        }
+        if "frame" in self.needs:
+            order = np.argsort(rows[:, 0], kind="stable")  # a memmap reads sorted rows faster
+            frames = np.empty((len(ix), *self.clips.frames.shape[1:]), dtype=np.uint8)
+            frames[order] = self.clips.frames[rows[order, 0]]
+            out["frame"] = torch.from_numpy(frames).permute(0, 3, 1, 2).float().div_(255.0)
+        if "scene_obs" in self.needs:
+            out["scene_obs"] = torch.from_numpy(idx["scene_obs"][rows[:, 0]].astype(np.float32))
+        assert self.features is not None or not self.streams
+        for s in self.streams:
+            out[s] = torch.from_numpy(np.asarray(self.features.arrays[s][ix], dtype=np.float32))
+        return out
+
     def batch(self, n: int | None = None) -> dict[str, torch.Tensor]:
         """The first ``n`` items (default all) stacked."""
-        items = [self[i] for i in range(min(self.n, n or self.n))]
-        return {k: torch.stack([it[k] for it in items]) for k in items[0]}
+        return self.__getitems__(list(range(min(self.n, n or self.n))))
 
     @property
     def path(self) -> Path:
         return self.clips.path
 
 
-__all__ = ["PolicyClips"]
+def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The DataLoader's collate_fn for :class:`PolicyClips`: its ``__getitems__`` already
+    stacked the batch."""
+    return batch
+
+
+__all__ = ["PolicyClips", "collate_batch"]

@@ -1,17 +1,10 @@
 """The action head: a Diffusion Policy (Chi et al. 2023) conditioned on Phi_final (eq. 7).
 
-The denoiser eps_theta is a small transformer over the action chunk (one token per action,
-[B, chunk, action_dim] in, the predicted noise of the same shape out): pre-norm decoder blocks
-(:mod:`mowm.policy.blocks`) of self-attention over the chunk, cross-attention to the condition
-tokens, and an FFN. The condition tokens are
-
-* Phi_final [B, T', N_s, D] flattened to T' * N_s tokens, with learned time-step and spatial
-  position embeddings. The paper names Phi_fused as the condition in one sentence and
-  Phi_final in eq. 7; we use Phi_final (eq. 6's output, what every fusion variant returns);
-* one token of the normalised robot state (``robot_obs`` [B, 15]);
-* one token of the instruction's pooled embedding [B, D_text];
-* one token of the diffusion timestep (diffusers' sinusoidal ``Timesteps`` + MLP), which is
-  also added to every action token.
+The denoiser eps_theta (``policy.head``: ``transformer`` or ``mlp``, :mod:`mowm.policy.denoisers`)
+maps a noisy action chunk [B, chunk, action_dim] and the condition to the predicted noise of the
+same shape. The condition is Phi_final [B, T', N_s, D] (eq. 6's output, what every fusion variant
+returns; the paper names Phi_fused as the condition in one sentence and Phi_final in eq. 7), the
+normalised robot state (``robot_obs`` [B, 15]) and the instruction's pooled embedding [B, D_text].
 
 Training minimises eq. 7, ``L_denoise = E_{a_0, eps, k} || eps - eps_theta(a_k, Phi_final, k)
 ||^2`` with diffusers' ``DDPMScheduler`` (epsilon prediction, ``add_noise``). With
@@ -33,11 +26,10 @@ from typing import Any
 import torch
 import torch.nn.functional as F
 from diffusers import DDIMScheduler, DDPMScheduler
-from diffusers.models.embeddings import TimestepEmbedding, Timesteps
 from torch import nn
 
 from mowm.config import PolicyConfig
-from mowm.policy.blocks import Decoder
+from mowm.policy.denoisers import DENOISERS
 
 
 @dataclass(frozen=True)
@@ -67,58 +59,30 @@ def make_schedulers(cfg: PolicyConfig) -> tuple[DDPMScheduler, DDIMScheduler | D
 
 
 class DiffusionHead(nn.Module):
-    """eps_theta of eq. 7 and its schedulers; ``loss`` and ``sample`` work on normalised
-    actions [B, chunk, action_dim]."""
+    """eps_theta of eq. 7 (the ``policy.head`` network of :mod:`mowm.policy.denoisers`) and its
+    schedulers; ``loss`` and ``sample`` work on normalised actions [B, chunk, action_dim]."""
 
     def __init__(self, cfg: PolicyConfig, *, cond_dim: int, n_tokens: int, steps: int,
                  state_dim: int, text_dim: int, chunk: int, action_dim: int) -> None:
         super().__init__()
         self.cfg = cfg
-        self.cond_dim, self.n_tokens, self.steps = cond_dim, n_tokens, steps
-        self.state_dim, self.text_dim = state_dim, text_dim
         self.chunk, self.action_dim = chunk, action_dim
         self.noise_scheduler, self.sampler = make_schedulers(cfg)
-        w = cfg.head_width
-        self.cond_in = nn.Sequential(nn.LayerNorm(cond_dim), nn.Linear(cond_dim, w))
-        self.cond_time_pos = nn.Parameter(torch.randn(steps, w) * 0.02)
-        self.cond_space_pos = nn.Parameter(torch.randn(n_tokens, w) * 0.02)
-        self.state_in = nn.Sequential(nn.Linear(state_dim, w), nn.SiLU(), nn.Linear(w, w))
-        self.text_in = nn.Sequential(nn.LayerNorm(text_dim), nn.Linear(text_dim, w))
-        self.time_proj = Timesteps(w, flip_sin_to_cos=True, downscale_freq_shift=0)
-        self.time_emb = TimestepEmbedding(w, w)
-        self.action_in = nn.Linear(action_dim, w)
-        self.action_pos = nn.Parameter(torch.randn(chunk, w) * 0.02)
-        self.blocks = Decoder(w, cfg.head_heads, int(cfg.ffn_mult * w), cfg.dropout,
-                              cfg.head_depth)
-        self.norm = nn.LayerNorm(w)
-        self.out = nn.Linear(w, action_dim)
+        self.net = DENOISERS.get(cfg.head)(cfg, cond_dim=cond_dim, n_tokens=n_tokens,
+                                           steps=steps, state_dim=state_dim,
+                                           text_dim=text_dim, chunk=chunk,
+                                           action_dim=action_dim)
 
     def encode_condition(self, cond: HeadCondition) -> torch.Tensor:
-        """The condition tokens without the timestep: [B, 2 + T' * N_s, W]."""
-        tok = cond.tokens
-        if tok.ndim != 4 or tok.shape[2] != self.n_tokens or tok.shape[3] != self.cond_dim \
-                or not 1 <= tok.shape[1] <= self.steps:
-            raise ValueError(f"head: condition tokens {tuple(tok.shape)} are not [B, T' <= "
-                             f"{self.steps}, {self.n_tokens}, {self.cond_dim}]")
-        if cond.state.shape != (tok.shape[0], self.state_dim) or \
-                cond.text.shape != (tok.shape[0], self.text_dim):
-            raise ValueError(f"head: state {tuple(cond.state.shape)} / text "
-                             f"{tuple(cond.text.shape)} are not [B, {self.state_dim}] / "
-                             f"[B, {self.text_dim}]")
-        t = tok.shape[1]
-        x = self.cond_in(tok) + self.cond_time_pos[:t, None] + self.cond_space_pos
-        return torch.cat([self.state_in(cond.state)[:, None], self.text_in(cond.text)[:, None],
-                          x.flatten(1, 2)], dim=1)
+        """The condition as the network reads it (computed once per chunk)."""
+        return self.net.encode(cond)
 
     def denoise(self, noisy: torch.Tensor, timesteps: torch.Tensor,
                 memory: torch.Tensor) -> torch.Tensor:
         """eps_theta(a_k, Phi_final, k): the noise [B, chunk, A] (``prediction: sample``: the
         clean chunk) predicted from the noisy chunk, timesteps [B] and
-        :meth:`encode_condition`'s tokens."""
-        temb = self.time_emb(self.time_proj(timesteps).to(noisy.dtype))  # [B, W]
-        x = self.action_in(noisy) + self.action_pos + temb[:, None]
-        mem = torch.cat([temb[:, None], memory], dim=1)
-        return self.out(self.norm(self.blocks(x, mem)))
+        :meth:`encode_condition`'s output."""
+        return self.net.denoise(noisy, timesteps, memory)
 
     def loss(self, cond: HeadCondition, actions: torch.Tensor,
              generator: torch.Generator | None = None) -> torch.Tensor:

@@ -48,7 +48,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     from mowm.encoders.text import load_text_embeddings
     from mowm.paths import ckpt_dir, clips_split, model_dir, text_file
     from mowm.policy import Policy, save_policy
-    from mowm.policy.data import PolicyClips
+    from mowm.policy.data import PolicyClips, collate_batch
     from mowm.policy.features import FeatureCache, features_dir
     from mowm.policy.fusion import FUSIONS, check_variants
     from mowm.policy.normalize import clip_statistics
@@ -101,6 +101,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     train_cfg = TrainConfig.for_stage(cfg, params.base)
     with atomic_dir(final, overwrite=True) as tmp:
         result = Trainer(model, train, loss_fn, train_cfg, tmp, stage=stage,
+                         collate_fn=collate_batch,
                          ckpt_dir=ckpt_dir(STAGE, params) / variant,
                          eval_fn=eval_fn, eval_every=cfg.eval_every, params=logged,
                          tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,

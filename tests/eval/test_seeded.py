@@ -53,3 +53,18 @@ def test_seeds_pool_into_one_summary_and_resume(tmp_path: Path) -> None:
     same = ("num_sequences", "sr1", "sr2", "avg_len", "per_task", "seeds", "avg_len_sem",
             "avg_len_seed_std")
     assert {k: again[k] for k in same} == {k: s[k] for k in same}
+
+
+def test_seen_split_spreads_each_seeds_chains_over_the_training_scenes(tmp_path: Path) -> None:
+    p = _params(seeds=(0,), num_sequences=3, seen_scenes=("A", "B"))
+    out = tmp_path / "seen"
+    s = evaluate_seeds(p, "expert", out, split="seen", sequences_dir=tmp_path / "seq",
+                       progress=False)
+    assert s["split"] == "seen" and s["scene"] == "A,B" and s["num_sequences"] == 3
+    a = _chains(seed_dir(out, 0) / "A" / "results.jsonl")
+    b = _chains(seed_dir(out, 0) / "B" / "results.jsonl")
+    assert [r["index"] for r in a] == [0, 2] and [r["index"] for r in b] == [1]
+    heads = [read_jsonl(seed_dir(out, 0) / sc / "results.jsonl")[0][0] for sc in ("A", "B")]
+    assert [h["scene"] for h in heads] == ["A", "B"]
+    assert s["seeds"][0]["num_sequences"] == 3
+    assert s["avg_len"] == sum(r["completed"] for r in a + b) / 3

@@ -51,6 +51,16 @@ properties:
       num_sequences: {type: integer, minimum: 1}
       ep_len: {type: integer, minimum: 1}
       videos: {type: integer, minimum: 0}
+      seen_scenes: {type: array, items: {type: string, enum: [A, B, C, D]}, minItems: 1}
+  eval_tasks:
+    type: object
+    additionalProperties: false
+    properties:
+      scenes: {type: array, items: {type: string, enum: [A, B, C, D]}, minItems: 1}
+      tasks: {type: [array, "null"], items: {type: string}, minItems: 1}
+      starts: {type: integer, minimum: 1}
+      ep_len: {type: integer, minimum: 1}
+      workers: {type: integer, minimum: 1}
   sim_report:
     type: object
     additionalProperties: false
@@ -195,9 +205,11 @@ properties:
       dim: {type: integer, minimum: 4}
       fusion_heads: {type: integer, minimum: 1}
       frame_channels: {type: array, items: {type: integer, minimum: 1}}
+      head: {type: string, enum: [transformer, mlp]}
       head_width: {type: integer, minimum: 4}
       head_depth: {type: integer, minimum: 1}
       head_heads: {type: integer, minimum: 1}
+      head_global: {type: boolean}
       ffn_mult: {type: number, exclusiveMinimum: 0}
       dropout: {type: number, minimum: 0, maximum: 1}
       diffusion_steps_train: {type: integer, minimum: 1}

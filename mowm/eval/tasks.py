@@ -1,0 +1,246 @@
+"""``mowm eval-tasks``: single-task success of a policy, every task from fresh valid states.
+
+For every (scene, task) of ``eval_tasks.scenes`` x the 34 tasks, ``eval_tasks.starts`` starts:
+a random valid initial state of CALVIN's symbolic model among those that need the fewest set-up
+tasks (:func:`mowm.sim.report.setup_chain`), placed physically with its own generator
+(``default_rng([base.seed, scene, task, k])``, so no training episode started there and the start
+does not depend on the worker), the set-up tasks run by the scripted expert (a start whose
+set-up fails is redrawn, at most ``MAX_SETUP_TRIES`` times per start), then the policy gets the
+task's evaluation instruction for up to ``eval_tasks.ep_len`` steps, judged by the oracle
+(CALVIN's subtask rollout, :func:`mowm.eval.worker.rollout`). It is the finest signal of what a
+policy learned: a chain stops at its first failure, a task start does not.
+
+Every finished start is appended to ``<out>/results.jsonl`` (resumable, as ``mowm eval``);
+``<out>/results.json`` holds the success rate per task (pooled over the scenes), per scene and
+over all starts (``task_success``, the mean of the per-task rates).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from mowm.config import Params
+from mowm.eval.results import ResultsLog, atomic_write_json
+from mowm.sim.tasks import TASK_NAMES
+
+MAX_SETUP_TRIES = 5
+SCENE_IDS = {"A": 0, "B": 1, "C": 2, "D": 3}
+
+Job = tuple[int, str, str, int]  # index, scene, task, start k
+
+
+def task_jobs(scenes: Sequence[str], starts: int,
+              tasks: Sequence[str] | None = None) -> list[Job]:
+    """Every (scene, task, start) with its index in ``results.jsonl``."""
+    jobs = [(s, t, k) for s in scenes for t in (tasks or TASK_NAMES) for k in range(starts)]
+    return [(i, *j) for i, j in enumerate(jobs)]
+
+
+class TaskRunner:
+    """An env per scene, the policy on it, the expert for set-ups; runs one start at a time."""
+
+    def __init__(self, params: Params, policy: str, ep_len: int, seed: int) -> None:
+        from mowm.eval.policy import load_policies
+
+        load_policies()
+        self.params, self.policy_name, self.ep_len, self.seed = params, policy, ep_len, seed
+        self.scene: str | None = None
+        self.env: Any = None
+        self.policy: Any = None
+        self._pools: dict[tuple[str, str], list] = {}
+
+    def _open(self, scene: str) -> None:
+        from mowm.eval.policy import POLICIES, factory_needs_images
+        from mowm.eval.worker import make_env
+
+        if self.scene == scene:
+            return
+        self.close()
+        factory = POLICIES.get(self.policy_name)
+        self.env = make_env(self.params, scene, factory_needs_images(factory))
+        self.policy = factory(self.env, self.params)
+        self.scene = scene
+
+    def _pool(self, task: str) -> list:
+        from mowm.sim.report import setup_chain
+        from mowm.sim.sequences import valid_initial_states
+
+        key = (str(self.scene), task)
+        if key not in self._pools:
+            chains = [(s, setup_chain(s, task)) for s in valid_initial_states()]
+            shortest = min(len(c) for _, c in chains if c is not None)
+            self._pools[key] = [(s, c) for s, c in chains if c is not None and len(c) == shortest]
+        return self._pools[key]
+
+    def run(self, index: int, scene: str, task: str, k: int) -> dict[str, Any]:
+        """One start of ``task`` on ``scene``; the record for ``results.jsonl``."""
+        from mowm.eval.worker import rollout
+        from mowm.sim.expert import Expert
+        from mowm.sim.report import run_task
+        from mowm.sim.states import scene_obs_for_state
+        from mowm.sim.tasks import Tasks
+
+        t0 = time.perf_counter()
+        self._open(scene)
+        oracle = Tasks()
+        pool = self._pool(task)
+        rng = np.random.default_rng([self.seed, SCENE_IDS[scene], TASK_NAMES.index(task), k])
+        for attempt in range(MAX_SETUP_TRIES):
+            state, chain = pool[int(rng.integers(len(pool)))]
+            obs = self.env.reset(scene_obs=scene_obs_for_state(state, self.env.layout, rng))
+            expert = Expert(self.env)
+            if all(run_task(self.env, expert, oracle, t, self.ep_len)[0] for t in chain):
+                break
+        else:
+            return {"index": index, "scene": scene, "task": task, "start": k, "setup": chain,
+                    "tasks": [task], "successes": [], "completed": 0, "steps": [],
+                    "setup_failed": True, "seconds": round(time.perf_counter() - t0, 3)}
+        obs = self.env.get_obs()
+        ok, n, _ = rollout(self.env, self.policy, task, obs, self.ep_len, oracle)
+        return {"index": index, "scene": scene, "task": task, "start": k,
+                "initial_state": dict(state), "setup": list(chain), "setup_tries": attempt + 1,
+                "tasks": [task], "successes": [ok], "completed": int(ok), "steps": [n],
+                "seconds": round(time.perf_counter() - t0, 3)}
+
+    def close(self) -> None:
+        if self.env is not None:
+            self.env.close()
+        self.env = self.policy = self.scene = None
+
+
+_RUNNER: TaskRunner | None = None
+
+
+def _init(params: Params, policy: str, ep_len: int, seed: int, threads: int) -> None:
+    global _RUNNER
+    import torch
+
+    torch.set_num_threads(threads)
+    _RUNNER = TaskRunner(params, policy, ep_len, seed)
+
+
+def _run(job: Job) -> dict[str, Any]:
+    assert _RUNNER is not None, "_run called in a process without _init"
+    return _RUNNER.run(*job)
+
+
+def _records(params: Params, policy: str, ep_len: int, seed: int, todo: Sequence[Job],
+             workers: int) -> Iterator[dict[str, Any]]:
+    if workers <= 1:
+        runner = TaskRunner(params, policy, ep_len, seed)
+        try:
+            for job in todo:
+                yield runner.run(*job)
+        finally:
+            runner.close()
+        return
+    import torch
+
+    threads = max(1, torch.get_num_threads() // workers)
+    # jobs are ordered by scene, so each worker mostly keeps its env; chunks keep that order
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init,
+                             initargs=(params, policy, ep_len, seed, threads)) as ex:
+        futures = [ex.submit(_run, job) for job in todo]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+def summarize_tasks(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Success per task (over scenes), per scene, ``task_success`` (mean of the task rates)."""
+    done = [r for r in records if r["successes"]]
+    per_task: dict[str, dict[str, Any]] = {}
+    per_scene: dict[str, dict[str, Any]] = {}
+    for r in done:
+        for table, key in ((per_task, r["task"]), (per_scene, r["scene"])):
+            e = table.setdefault(key, {"starts": 0, "successes": 0})
+            e["starts"] += 1
+            e["successes"] += int(r["successes"][0])
+    for table in (per_task, per_scene):
+        for e in table.values():
+            e["rate"] = e["successes"] / e["starts"]
+    rates = [e["rate"] for e in per_task.values()]
+    return {"starts": len(done), "setup_failed": len(records) - len(done),
+            "task_success": float(np.mean(rates)) if rates else 0.0,
+            "per_task": dict(sorted(per_task.items())), "per_scene": dict(sorted(per_scene.items()))}
+
+
+def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
+                   progress: bool = True) -> dict[str, Any]:
+    """Run (or resume) every start into ``<out>``; returns the summary it writes."""
+    from mowm.eval.policy import POLICIES, factory_identity, load_policies
+    from mowm.provenance import sources_digest
+
+    cfg = params.eval_tasks
+    out = Path(out)
+    load_policies()
+    factory = POLICIES.get(policy)
+    policy_file = sys.modules[factory.__module__].__file__
+    code = sources_digest(["sim/*.py", "eval/*.py", *([policy_file] if policy_file else [])])
+    header = {"policy": policy, "scene": ",".join(cfg.scenes),
+              "sequences": f"{','.join(cfg.tasks or ('all',))} x {cfg.starts} starts, "
+                           f"seed {params.base.seed}",
+              "ep_len": cfg.ep_len, "chain_length": 1, "code": code}
+    identity = factory_identity(factory, params)
+    if identity is not None:
+        header["model"] = identity
+    jobs = task_jobs(cfg.scenes, cfg.starts, cfg.tasks)
+    t0 = time.perf_counter()
+    with ResultsLog(out / "results.jsonl", header) as log:
+        todo = [j for j in jobs if j[0] not in log.chains]
+        bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="start",
+                   desc=f"eval-tasks {policy}", disable=not progress, file=sys.stderr)
+        try:
+            for rec in _records(params, policy, cfg.ep_len, params.base.seed, todo,
+                                min(cfg.workers, max(len(todo), 1))):
+                log.append(rec)
+                bar.update(1)
+        finally:
+            bar.close()
+        records = [log.chains[i] for i in sorted(log.chains)]
+    summary = summarize_tasks(records)
+    summary.update(policy=policy, scenes=list(cfg.scenes), starts_per_task=cfg.starts,
+                   ep_len=cfg.ep_len, seed=params.base.seed, elapsed_s=round(time.perf_counter() - t0, 2))
+    atomic_write_json(out / "results.json", summary)
+    return summary
+
+
+def run(args: argparse.Namespace, params: Params) -> int:
+    """Entry point of ``mowm eval-tasks``."""
+    from mowm.policy.planner import PREFIX
+
+    policy = args.policy or f"{PREFIX}{args.variant}"
+    out = Path(args.out) if args.out else Path("results") / "eval_tasks" / policy
+    s = evaluate_tasks(params, policy, out, progress=not args.no_progress)
+    for task, e in s["per_task"].items():
+        print(f"{task:<28} {e['successes']:>3}/{e['starts']:<3} {e['rate']:.2f}")
+    print(f"{policy}: task success {s['task_success']:.3f} over {s['starts']} starts on "
+          f"{','.join(s['scenes'])} ({s['setup_failed']} set-ups failed) in "
+          f"{s['elapsed_s']:.0f}s -> {out / 'results.json'}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``mowm eval-tasks``."""
+    from mowm.cli import add_params_arg
+
+    p = subparsers.add_parser("eval-tasks", help="single-task success of a policy",
+                              description=__doc__.splitlines()[0])
+    add_params_arg(p)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--variant", help="a trained fusion variant (policy mowm_<variant>)")
+    g.add_argument("--policy", help="a registered policy name, e.g. expert")
+    p.add_argument("--out", default=None,
+                   help="output folder (default: results/eval_tasks/<policy>)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)

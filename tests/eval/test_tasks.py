@@ -1,0 +1,60 @@
+"""Tests of ``mowm eval-tasks``: single-task starts set up by the expert, resumable results."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from mowm.config import ROOT, ParamsError, Params, load_params
+from mowm.eval.results import ResultsMismatch, read_jsonl
+from mowm.eval.tasks import evaluate_tasks, summarize_tasks, task_jobs
+
+
+def _params(**kw: object) -> Params:
+    p = load_params(ROOT / "params.yaml")
+    cfg = dataclasses.replace(p.eval_tasks, **{"scenes": ("A",), "workers": 1, "starts": 1,
+                                                "tasks": ("open_drawer", "place_in_slider"),
+                                                **kw})
+    return dataclasses.replace(p, eval_tasks=cfg)
+
+
+def test_jobs_cover_every_scene_task_and_start() -> None:
+    jobs = task_jobs(("A", "B"), 2, ("open_drawer", "turn_on_led"))
+    assert [j[0] for j in jobs] == list(range(8))
+    assert {(s, t) for _, s, t, _ in jobs} == {(s, t) for s in "AB"
+                                                for t in ("open_drawer", "turn_on_led")}
+
+
+def test_expert_solves_set_up_starts_and_a_rerun_resumes(tmp_path: Path) -> None:
+    p = _params()
+    out = tmp_path / "tasks"
+    s = evaluate_tasks(p, "expert", out, progress=False)
+    assert s["starts"] == 2 and s["task_success"] == 1.0 and s["per_scene"]["A"]["rate"] == 1.0
+    recs = [r for r in read_jsonl(out / "results.jsonl")[0] if r["kind"] == "chain"]
+    by_task = {r["task"]: r for r in recs}
+    assert by_task["place_in_slider"]["setup"]  # a block had to be lifted first, by the expert
+    assert by_task["open_drawer"]["steps"][0] <= p.eval_tasks.ep_len
+    assert json.loads((out / "results.json").read_text()) == s
+    again = evaluate_tasks(p, "expert", out, progress=False)
+    assert again["per_task"] == s["per_task"]
+    with pytest.raises(ResultsMismatch):  # other settings never mix into the same file
+        evaluate_tasks(_params(ep_len=100), "expert", out, progress=False)
+
+
+def test_summary_pools_scenes_per_task_and_skips_failed_setups() -> None:
+    recs = [{"scene": "A", "task": "t1", "successes": [True]},
+            {"scene": "B", "task": "t1", "successes": [False]},
+            {"scene": "A", "task": "t2", "successes": [True]},
+            {"scene": "B", "task": "t2", "successes": []}]  # its set-up failed
+    s = summarize_tasks(recs)
+    assert s["starts"] == 3 and s["setup_failed"] == 1
+    assert s["per_task"]["t1"]["rate"] == 0.5 and s["task_success"] == 0.75
+    assert s["per_scene"]["B"] == {"starts": 1, "successes": 0, "rate": 0.0}
+
+
+def test_unknown_task_is_one_clear_error() -> None:
+    with pytest.raises(ParamsError, match="eval_tasks.tasks: unknown task"):
+        _params(tasks=("fly_away",))
