@@ -244,6 +244,53 @@ stages:
         - results/eval/mowm_${item}_${eval.scene}:
             cache: false
 
+  rollout_policy_seen:
+    foreach: ${policy.variants}
+    do:
+      cmd: mowm rollout-policy --variant ${item} --split seen --no-progress --out results/eval/mowm_${item}_seen --params params.yaml
+      deps:
+        - ${policy.out}/${base.profile}/${item}
+        - mowm/eval
+        - mowm/sim
+        - mowm/policy
+      params:
+        - base.seed
+        - base.threads
+        - base.precision
+        - features.precision
+        - policy.precision
+        - sim
+        - eval.chain_length
+        - eval.workers
+        - eval.video_size
+        - rollout
+        - policy.execute_steps
+      outs:
+        - results/eval/mowm_${item}_seen:
+            cache: false
+
+  eval_tasks:
+    foreach: ${policy.variants}
+    do:
+      cmd: mowm eval-tasks --variant ${item} --no-progress --out results/eval_tasks/mowm_${item} --params params.yaml
+      deps:
+        - ${policy.out}/${base.profile}/${item}
+        - mowm/eval
+        - mowm/sim
+        - mowm/policy
+      params:
+        - base.seed
+        - base.threads
+        - base.precision
+        - features.precision
+        - policy.precision
+        - sim
+        - eval_tasks
+        - policy.execute_steps
+      outs:
+        - results/eval_tasks/mowm_${item}:
+            cache: false
+
   eval_expert:
     cmd: mowm eval --policy expert --scene ${eval.scene} --out results/eval/expert_${eval.scene} --params params.yaml
     deps:
@@ -289,6 +336,20 @@ stages:
       - results/eval/mowm_none_${eval.scene}
       - results/eval/mowm_adaptive_${eval.scene}
       - results/eval/mowm_state_${eval.scene}
+      - results/eval/mowm_concat_seen
+      - results/eval/mowm_cross_attn_seen
+      - results/eval/mowm_pixel_only_seen
+      - results/eval/mowm_latent_only_seen
+      - results/eval/mowm_none_seen
+      - results/eval/mowm_adaptive_seen
+      - results/eval/mowm_state_seen
+      - results/eval_tasks/mowm_concat
+      - results/eval_tasks/mowm_cross_attn
+      - results/eval_tasks/mowm_pixel_only
+      - results/eval_tasks/mowm_latent_only
+      - results/eval_tasks/mowm_none
+      - results/eval_tasks/mowm_adaptive
+      - results/eval_tasks/mowm_state
       - ${policy.out}/${base.profile}/concat
       - ${policy.out}/${base.profile}/cross_attn
       - ${policy.out}/${base.profile}/pixel_only
@@ -308,6 +369,7 @@ stages:
       - eval.scene
       - eval.chain_length
       - rollout
+      - eval_tasks
       - tracking
       - policy.out
       - policy.variants
@@ -321,6 +383,9 @@ stages:
       - reports/index.md:
           cache: false
       - reports/figures:
+          cache: false
+    metrics:
+      - reports/summary.json:
           cache: false
 
 # Metrics files inside the stages' directory outputs (DVC does not allow an output inside

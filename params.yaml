@@ -48,7 +48,7 @@ rollout:                   # `mowm rollout-policy`: CALVIN rollouts, --split uns
 eval_tasks:                # `mowm eval-tasks`: single-task success (the per-task table)
   scenes: [A, B, C]        # the seen training scenes, from states no training episode used
   tasks: null              # null: all 34 CALVIN tasks
-  starts: 1                # per task and scene (34 tasks x 3 scenes)
+  starts: 2                # per task, the scenes in turn (68 starts)
   ep_len: 270
   workers: 2
 

@@ -106,12 +106,12 @@ class RolloutConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class EvalTasksConfig:
-    """``eval-tasks``: single-task success, every task from ``starts`` fresh valid states per
-    scene of ``scenes`` (the seen training scenes by default), ``ep_len`` steps each."""
+    """``eval-tasks``: single-task success, every task from ``starts`` fresh valid states on
+    ``scenes`` taken in turn (the seen training scenes by default), ``ep_len`` steps each."""
 
     scenes: tuple[str, ...] = ("A", "B", "C")
     tasks: tuple[str, ...] | None = None  # None: all 34 CALVIN tasks
-    starts: int = 1  # per task and scene
+    starts: int = 1  # per task (start k of task i on scenes[(i * starts + k) % len(scenes)])
     ep_len: int = 270
     workers: int = 2
 

@@ -1,7 +1,9 @@
 """``mowm eval-tasks``: single-task success of a policy, every task from fresh valid states.
 
-For every (scene, task) of ``eval_tasks.scenes`` x the 34 tasks, ``eval_tasks.starts`` starts:
-a random valid initial state of CALVIN's symbolic model among those that need the fewest set-up
+For every task (the 34, or ``eval_tasks.tasks``), ``eval_tasks.starts`` starts, start ``k`` of
+task ``i`` on scene ``scenes[(i * starts + k) % len(scenes)]`` (``eval_tasks.scenes``: with one
+start the tasks take the seen scenes in turn, with ``len(scenes)`` starts every task meets every
+scene). A start is a random valid initial state of CALVIN's symbolic model among those that need the fewest set-up
 tasks (:func:`mowm.sim.report.setup_chain`), placed physically with its own generator
 (``default_rng([base.seed, scene, task, k])``, so no training episode started there and the start
 does not depend on the worker), the set-up tasks run by the scripted expert (a start whose
@@ -41,8 +43,12 @@ Job = tuple[int, str, str, int]  # index, scene, task, start k
 
 def task_jobs(scenes: Sequence[str], starts: int,
               tasks: Sequence[str] | None = None) -> list[Job]:
-    """Every (scene, task, start) with its index in ``results.jsonl``."""
-    jobs = [(s, t, k) for s in scenes for t in (tasks or TASK_NAMES) for k in range(starts)]
+    """Every (index, scene, task, start k), the scenes taken in turn; ordered by scene, so a
+    worker mostly keeps its env."""
+    names = list(tasks or TASK_NAMES)
+    jobs = [(scenes[(i * starts + k) % len(scenes)], t, k) for i, t in enumerate(names)
+            for k in range(starts)]
+    jobs.sort(key=lambda j: scenes.index(j[0]))
     return [(i, *j) for i, j in enumerate(jobs)]
 
 

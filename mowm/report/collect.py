@@ -70,9 +70,30 @@ def results_root(params: Params) -> Path:
     return Path("results") if profile == "default" else Path("results") / profile
 
 
-def variant_results_dir(params: Params, variant: str) -> Path:
-    """``<results>/eval/mowm_<variant>_<eval.scene>``: what ``rollout_policy`` writes."""
-    return results_root(params) / "eval" / f"mowm_{variant}_{params.eval.scene}"
+SPLITS = ("seen", "unseen")  # the ladder: training scenes (new states, new chains), then D
+
+
+def variant_results_dir(params: Params, variant: str, split: str = "unseen") -> Path:
+    """``<results>/eval/mowm_<variant>_<eval.scene>`` (``rollout_policy``) or, for the seen
+    split, ``<results>/eval/mowm_<variant>_seen`` (``rollout_policy_seen``)."""
+    where = params.eval.scene if split == "unseen" else "seen"
+    return results_root(params) / "eval" / f"mowm_{variant}_{where}"
+
+
+def tasks_results_dir(params: Params, variant: str) -> Path:
+    """``<results>/eval_tasks/mowm_<variant>``: what ``eval_tasks`` writes."""
+    return results_root(params) / "eval_tasks" / f"mowm_{variant}"
+
+
+def collect_tasks(params: Params, variants: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Each variant's single-task summary (``mowm eval-tasks``'s results.json)."""
+    out = {}
+    for v in variants:
+        f = tasks_results_dir(params, v) / "results.json"
+        if not f.is_file():
+            raise FileNotFoundError(f"{f}: missing results file (run the eval_tasks stage)")
+        out[v] = _read_json(f)
+    return out
 
 
 def policy_dir(params: Params, variant: str) -> Path:
@@ -185,13 +206,13 @@ def training_run_id(params: Params, variant: str) -> str | None:
     return str(run_id) if run_id else None
 
 
-def collect_rows(params: Params, variants: Sequence[str] | None = None) -> list[MeasuredRow]:
-    """Measured rows of ``variants`` (default: :func:`table1_variants`), with run ids.
-
-    Every results file is checked before any row is made, so a missing one fails first.
+def collect_rows(params: Params, variants: Sequence[str] | None = None,
+                 split: str = "unseen") -> list[MeasuredRow]:
+    """Measured rows of ``variants`` (default: :func:`table1_variants`) on ``split``, with run
+    ids. Every results file is checked before any row is made, so a missing one fails first.
     """
     names = list(variants) if variants is not None else table1_variants(params)
-    files = [(v, variant_results_dir(params, v)) for v in names]
+    files = [(v, variant_results_dir(params, v, split)) for v in names]
     for _, d in files:
         needed = ["results.json"]
         if (d / "results.json").is_file() and not _read_json(d / "results.json").get("seeds"):
@@ -224,6 +245,7 @@ def git_commit(cwd: str | Path = ".", ignore: tuple[str | Path, ...] = ()) -> st
     return head + ("+dirty" if dirty.strip() else "")
 
 
-__all__ = ["LABELS", "TABLE1_ORDER", "MeasuredRow", "Stat", "chain_completed", "collect_rows",
-           "git_commit", "mean_std", "policy_dir", "results_root", "standard_error",
-           "summarize_variant", "table1_variants", "training_run_id", "variant_results_dir"]
+__all__ = ["LABELS", "SPLITS", "TABLE1_ORDER", "MeasuredRow", "Stat", "chain_completed",
+           "collect_rows", "collect_tasks", "git_commit", "mean_std", "policy_dir",
+           "results_root", "standard_error", "summarize_variant", "table1_variants",
+           "tasks_results_dir", "training_run_id", "variant_results_dir"]

@@ -28,11 +28,14 @@ BOOTSTRAP_SEED = 0
 
 def chain_outcomes(results_dir: str | Path) -> dict[tuple[int, str, int], int]:
     """Subtasks completed per chain of a ``rollout-policy`` folder, keyed (seed, scene, index):
-    every ``seed_<s>/results.jsonl`` and ``seed_<s>/<scene>/results.jsonl`` below it."""
+    every ``seed_<s>/results.jsonl`` and ``seed_<s>/<scene>/results.jsonl`` below it, or the
+    folder's own ``results.jsonl`` (a single ``mowm eval``: seed -1)."""
     root = Path(results_dir)
     out: dict[tuple[int, str, int], int] = {}
-    for path in sorted(root.glob("seed_*/**/results.jsonl")):
-        seed = int(path.relative_to(root).parts[0].removeprefix("seed_"))
+    paths = sorted(root.glob("seed_*/**/results.jsonl")) or sorted(root.glob("results.jsonl"))
+    for path in paths:
+        top = path.relative_to(root).parts[0]
+        seed = int(top.removeprefix("seed_")) if top.startswith("seed_") else -1
         records, _ = read_jsonl(path)
         head = next((r for r in records if r.get("kind") == "header"), {})
         scene = str(head.get("scene", ""))

@@ -10,6 +10,7 @@ a temporary folder first; only then are the files renamed into place, so a missi
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import tempfile
@@ -21,7 +22,8 @@ from mowm.config import Params
 
 REPORTS = Path("reports")
 TEMPLATES = Path(__file__).resolve().parent / "templates"
-PAGES = ("table1.md", "table2.md", "index.md")
+PAGES = ("table1.md", "table2.md", "tasks.md", "index.md")
+SUMMARY = "summary.json"
 FIGURES = "figures"
 FILE_MODE = 0o644
 
@@ -53,12 +55,24 @@ def environment() -> Any:
 
 def build_context(params: Params, *, tracking: bool = True) -> dict[str, Any]:
     """Everything the templates show (reads every results file; raises on a missing one)."""
-    from mowm.report.collect import collect_rows, git_commit
+    from mowm.report.collect import (
+        SPLITS,
+        collect_rows,
+        collect_tasks,
+        git_commit,
+        tasks_results_dir,
+        variant_results_dir,
+    )
+    from mowm.report.compare import RESAMPLES, differences
     from mowm.report.paper import load_paper_results
     from mowm.report.runs import display_uri, open_client, run_ref
     from mowm.tracking import tracking_uri
 
     rows = collect_rows(params)
+    seen_rows = collect_rows(params, split="seen")
+    tasks = collect_tasks(params, [r.variant for r in rows])
+    diffs = {split: differences({r.variant: variant_results_dir(params, r.variant, split)
+                                 for r in rows}) for split in SPLITS}
     paper = load_paper_results()
     uri = tracking_uri(params.tracking.uri)
     client = open_client(uri) if tracking else None
@@ -66,11 +80,39 @@ def build_context(params: Params, *, tracking: bool = True) -> dict[str, Any]:
     by_variant = {r.variant: r for r in rows}
     ablation = [(p, by_variant.get(p.variant)) for p in paper.table2]
     seeds = sorted({len(r.seeds) or 1 for r in rows})
-    return {"params": params, "rows": rows, "paper": paper, "ablation": ablation,
+    return {"params": params, "rows": rows, "seen_rows": seen_rows, "tasks": tasks,
+            "task_names": sorted({t for v in tasks.values() for t in v["per_task"]}),
+            "task_files": [str(tasks_results_dir(params, v) / "results.json") for v in tasks],
+            "differences": diffs, "resamples": RESAMPLES, "paper": paper, "ablation": ablation,
             "runs": runs, "tracking_uri": display_uri(uri), "client": client,
             "commit": git_commit(ignore=(report_dir(params),)),
             "chains": sorted({r.num_sequences for r in rows}), "seeds": seeds,
             "reference": next((p for p in paper.table1 if p.method == "MoWM"), None)}
+
+
+def _row_json(row: Any) -> dict[str, Any]:
+    stat = {f"sr{i + 1}": round(sr.mean, 4) for i, sr in enumerate(row.sr)}
+    return {**stat, "avg_len": round(row.avg_len.mean, 4),
+            "spread": None if row.avg_len.spread is None else round(row.avg_len.spread, 4),
+            "spread_kind": row.spread_kind, "chains": row.num_sequences,
+            "seeds": list(row.seeds)}
+
+
+def summary_json(ctx: Mapping[str, Any]) -> dict[str, Any]:
+    """``reports/summary.json``: variant -> split -> sr1..sr5, avg_len, spread, chains, seeds
+    (and ``tasks``: the single-task success), then the paired intervals per split."""
+    variants: dict[str, Any] = {}
+    for split, rows in (("seen", ctx["seen_rows"]), ("unseen", ctx["rows"])):
+        for row in rows:
+            variants.setdefault(row.variant, {})[split] = _row_json(row)
+    for v, t in ctx["tasks"].items():
+        variants.setdefault(v, {})["tasks"] = {
+            "task_success": round(t["task_success"], 4), "starts": t["starts"],
+            "per_task": {k: round(e["rate"], 4) for k, e in t["per_task"].items()}}
+    return {"profile": ctx["params"].base.profile, "commit": ctx["commit"],
+            "variants": variants,
+            "differences": {split: [d.as_dict() for d in ds]
+                            for split, ds in ctx["differences"].items()}}
 
 
 def make_figures(ctx: Mapping[str, Any], dest: Path) -> list[Any]:
@@ -112,7 +154,7 @@ def _swap_in(staged: Path, out: Path) -> None:
     os.replace(staged / FIGURES, old)
     if trash is not None:
         shutil.rmtree(trash, ignore_errors=True)
-    for page in PAGES:  # index last: it links the rest
+    for page in (SUMMARY, *PAGES):  # index last: it links the rest
         os.replace(staged / page, out / page)
 
 
@@ -127,6 +169,9 @@ def render_report(params: Params, out: Path | None = None, *,
     try:
         figures = make_figures(ctx, staged / FIGURES)
         page_ctx = {**ctx, "figures": figures, "figures_dir": FIGURES}
+        (staged / SUMMARY).write_text(json.dumps(summary_json(ctx), indent=1) + "\n",
+                                      encoding="utf-8")
+        os.chmod(staged / SUMMARY, FILE_MODE)
         for page in PAGES:
             text = env.get_template(f"{page}.j2").render(**page_ctx)
             (staged / page).write_text(text, encoding="utf-8")

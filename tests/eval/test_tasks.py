@@ -21,11 +21,14 @@ def _params(**kw: object) -> Params:
     return dataclasses.replace(p, eval_tasks=cfg)
 
 
-def test_jobs_cover_every_scene_task_and_start() -> None:
-    jobs = task_jobs(("A", "B"), 2, ("open_drawer", "turn_on_led"))
-    assert [j[0] for j in jobs] == list(range(8))
-    assert {(s, t) for _, s, t, _ in jobs} == {(s, t) for s in "AB"
-                                                for t in ("open_drawer", "turn_on_led")}
+def test_jobs_take_the_scenes_in_turn() -> None:
+    tasks = ("open_drawer", "turn_on_led", "close_drawer")
+    jobs = task_jobs(("A", "B"), 2, tasks)
+    assert [j[0] for j in jobs] == list(range(6))
+    assert {(s, t) for _, s, t, _ in jobs} == {(s, t) for s in "AB" for t in tasks}
+    one = task_jobs(("A", "B", "C"), 1, tasks)  # one start: task i on scene i % 3
+    assert sorted((t, s) for _, s, t, _ in one) == sorted(zip(tasks, "ABC", strict=True))
+    assert [s for _, s, _, _ in one] == ["A", "B", "C"]  # by scene
 
 
 def test_expert_solves_set_up_starts_and_a_rerun_resumes(tmp_path: Path) -> None:

@@ -6,7 +6,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import pytest
-from report_helpers import ROOT, write_results
+from report_helpers import ROOT, write_results, write_tasks
 
 from mowm.config import Params, load_params
 
@@ -28,6 +28,9 @@ def project(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         for k, v in enumerate(variants if variants is not None else params.policy.variants):
             write_results(tmp_path / "results" / "eval" / f"mowm_{v}_D", [k % 6, 5, 2, 0],
                           variant=v)
+            write_results(tmp_path / "results" / "eval" / f"mowm_{v}_seen", [5, k % 6, 1, 3],
+                          variant=v, scene="A")
+            write_tasks(tmp_path / "results" / "eval_tasks" / f"mowm_{v}", k)
         return tmp_path
 
     return make

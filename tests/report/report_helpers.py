@@ -26,3 +26,12 @@ def write_results(run_dir: Path, completed: Sequence[int], *, seeds: list[dict] 
     if seeds is not None:
         summary["seeds"] = seeds
     (run_dir / "results.json").write_text(json.dumps(summary))
+
+
+def write_tasks(run_dir: Path, k: int) -> None:
+    """``mowm eval-tasks``'s results.json: task i of TASKS solved when ``i < k``."""
+    from mowm.eval.tasks import summarize_tasks
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    recs = [{"scene": "A", "task": t, "successes": [i < k]} for i, t in enumerate(TASKS)]
+    (run_dir / "results.json").write_text(json.dumps(summarize_tasks(recs)))

@@ -37,10 +37,17 @@ def test_render(project, params: Params) -> None:  # noqa: ANN001
     render_report(params, tracking=False)
     out = root / "reports"
     t1 = (out / "table1.md").read_text()
-    lines = [ln for ln in t1.splitlines() if ln.startswith("| `")]
-    assert [ln.split("|")[1].strip() for ln in lines] == [
-        "`none`", "`pixel_only`", "`latent_only`", "`cross_attn`", "`concat`", "`adaptive`",
-        "`state`"]
+    seen_part, unseen_part = t1.split("## Measured here: unseen")
+    order = ["`none`", "`pixel_only`", "`latent_only`", "`cross_attn`", "`concat`", "`adaptive`",
+             "`state`"]
+    seen_lines = [ln for ln in seen_part.splitlines() if ln.startswith("| `")]
+    assert [ln.split("|")[1].strip() for ln in seen_lines] == order
+    lines = [ln for ln in unseen_part.splitlines() if ln.startswith("| `")]
+    assert [ln.split("|")[1].strip() for ln in lines] == order
+    # seen: concat (k = 0) completed [5, 0, 1, 3]
+    assert "| 0.750 | 0.500 | 0.500 | 0.250 | 0.250 | 2.25 ±" in next(
+        ln for ln in seen_lines if ln.startswith("| `concat`"))
+    assert "sum of the five success rates" in t1
     # concat is the 1st variant of policy.variants: chains completed [0, 5, 2, 0]
     concat = next(ln for ln in lines if ln.startswith("| `concat`"))
     assert "| 0.500 | 0.500 | 0.250 | 0.250 | 0.250 | 1.75 ± 1.18 |" in concat
@@ -54,7 +61,19 @@ def test_render(project, params: Params) -> None:  # noqa: ANN001
     assert ("| MoWM (only pixel feature) | `pixel_only` | reported in the paper, not measured "
             "here | 0.927 | 0.831 | 0.741 | 0.652 | 0.560 | 3.70 |") in t2
     assert t2.count("| measured here |") == 3
+    assert "## Paired differences" in t2 and "| unseen | `concat` - `pixel_only` |" in t2
+    tasks = (out / "tasks.md").read_text()
+    row = next(ln for ln in tasks.splitlines() if ln.startswith("| open_drawer |"))
+    assert row.count("1/1") + row.count("0/1") == len(params.policy.variants)
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["variants"]["concat"]) == {"seen", "unseen", "tasks"}
+    assert summary["variants"]["concat"]["unseen"]["avg_len"] == 1.75
+    assert summary["variants"]["concat"]["unseen"]["chains"] == 4
+    assert summary["variants"]["state"]["tasks"]["task_success"] == 1.0  # k = 6 >= 5 tasks
+    pairs = {(d["a"], d["b"]) for d in summary["differences"]["seen"]}
+    assert ("concat", "pixel_only") in pairs and ("pixel_only", "none") in pairs
     index = (out / "index.md").read_text()
+    assert "(tasks.md)" in index
     assert "(figures/success_by_position.png)" in index
     assert "(figures/latent_decoder_strip.png)" in index
     assert (out / "figures" / "success_by_position.png").read_bytes()[:4] == b"\x89PNG"

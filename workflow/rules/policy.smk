@@ -79,3 +79,45 @@ rule rollout_policy:
     shell:
         "mowm rollout-policy --variant {wildcards.variant} --no-progress --out {output}"
         " {params.params} > {log} 2>&1"
+
+
+rule rollout_policy_seen:
+    input:
+        policy=f"{POLICY}/{{variant}}",
+        code=EVAL_CODE + POLICY_CODE,
+    output:
+        directory(f"{RESULTS}/eval/mowm_{{variant}}_seen"),
+    params:
+        params=PARAMS,
+        values=param_values("rollout_policy_seen"),
+    log:
+        f"logs/rollout_policy_seen/{PROFILE}_{{variant}}.log",
+    benchmark:
+        f"benchmarks/rollout_policy_seen/{PROFILE}_{{variant}}.tsv"
+    conda:
+        "../envs/mowm.yaml"
+    threads: config["eval"]["workers"]
+    shell:
+        "mowm rollout-policy --variant {wildcards.variant} --split seen --no-progress"
+        " --out {output} {params.params} > {log} 2>&1"
+
+
+rule eval_tasks:
+    input:
+        policy=f"{POLICY}/{{variant}}",
+        code=EVAL_CODE + POLICY_CODE,
+    output:
+        directory(f"{RESULTS}/eval_tasks/mowm_{{variant}}"),
+    params:
+        params=PARAMS,
+        values=param_values("eval_tasks"),
+    log:
+        f"logs/eval_tasks/{PROFILE}_{{variant}}.log",
+    benchmark:
+        f"benchmarks/eval_tasks/{PROFILE}_{{variant}}.tsv"
+    conda:
+        "../envs/mowm.yaml"
+    threads: config["eval_tasks"]["workers"]
+    shell:
+        "mowm eval-tasks --variant {wildcards.variant} --no-progress --out {output}"
+        " {params.params} > {log} 2>&1"

@@ -13,6 +13,8 @@ REPORT_CODE = sorted(
 rule render_report:
     input:
         rollouts=expand(rules.rollout_policy.output[0], variant=VARIANTS),
+        seen=expand(rules.rollout_policy_seen.output[0], variant=VARIANTS),
+        tasks=expand(rules.eval_tasks.output[0], variant=VARIANTS),
         policies=expand(f"{POLICY}/{{variant}}", variant=VARIANTS),
         pixel_viz=PIXEL_VIZ,
         latent_decoder=LATENT_DECODER,
@@ -21,6 +23,7 @@ rule render_report:
         table1=report(f"{REPORTS}/table1.md", category="Tables", labels={"table": "1"}),
         table2=report(f"{REPORTS}/table2.md", category="Tables", labels={"table": "2"}),
         index=f"{REPORTS}/index.md",
+        summary=f"{REPORTS}/summary.json",
         figures=report(
             directory(f"{REPORTS}/figures"),
             patterns=["{name}.png"],
