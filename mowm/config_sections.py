@@ -429,6 +429,7 @@ class FeaturesConfig:
 
 
 __all__ = ["PRECISIONS", "ParamsError", "BaseConfig", "SimConfig", "DataConfig", "EvalConfig",
-           "RolloutConfig", "EvalTasksConfig", "SimReportConfig", "ClipsConfig", "TrackingConfig", "TrainSection",
+           "RolloutConfig", "EvalTasksConfig", "SimReportConfig", "ClipsConfig", "TrackingConfig",
+           "TrainSection",
            "TextConfig", "EncoderConfig", "PretrainEncoderConfig", "TokensConfig", "LatentWMConfig",
            "LatentDecoderConfig", "PolicyConfig", "PixelWMConfig", "FeaturesConfig"]

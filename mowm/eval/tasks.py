@@ -3,11 +3,11 @@
 For every task (the 34, or ``eval_tasks.tasks``), ``eval_tasks.starts`` starts, start ``k`` of
 task ``i`` on scene ``scenes[(i * starts + k) % len(scenes)]`` (``eval_tasks.scenes``: with one
 start the tasks take the seen scenes in turn, with ``len(scenes)`` starts every task meets every
-scene). A start is a random valid initial state of CALVIN's symbolic model among those that need the fewest set-up
-tasks (:func:`mowm.sim.report.setup_chain`), placed physically with its own generator
-(``default_rng([base.seed, scene, task, k])``, so no training episode started there and the start
-does not depend on the worker), the set-up tasks run by the scripted expert (a start whose
-set-up fails is redrawn, at most ``MAX_SETUP_TRIES`` times per start), then the policy gets the
+scene). A start is a random valid initial state of CALVIN's symbolic model among those that need
+the fewest set-up tasks (:func:`mowm.sim.report.setup_chain`), placed physically with its own
+generator (``default_rng([base.seed, scene, task, k])``, so no training episode started there and
+the start does not depend on the worker), the set-up tasks run by the scripted expert (a start
+whose set-up fails is redrawn, at most ``MAX_SETUP_TRIES`` times), then the policy gets the
 task's evaluation instruction for up to ``eval_tasks.ep_len`` steps, judged by the oracle
 (CALVIN's subtask rollout, :func:`mowm.eval.worker.rollout`). It is the finest signal of what a
 policy learned: a chain stops at its first failure, a task start does not.
@@ -101,7 +101,7 @@ class TaskRunner:
         oracle = Tasks()
         pool = self._pool(task)
         rng = np.random.default_rng([self.seed, SCENE_IDS[scene], TASK_NAMES.index(task), k])
-        for attempt in range(MAX_SETUP_TRIES):
+        for attempt in range(MAX_SETUP_TRIES):  # noqa: B007 (recorded below)
             state, chain = pool[int(rng.integers(len(pool)))]
             obs = self.env.reset(scene_obs=scene_obs_for_state(state, self.env.layout, rng))
             expert = Expert(self.env)
@@ -178,7 +178,8 @@ def summarize_tasks(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     rates = [e["rate"] for e in per_task.values()]
     return {"starts": len(done), "setup_failed": len(records) - len(done),
             "task_success": float(np.mean(rates)) if rates else 0.0,
-            "per_task": dict(sorted(per_task.items())), "per_scene": dict(sorted(per_scene.items()))}
+            "per_task": dict(sorted(per_task.items())),
+            "per_scene": dict(sorted(per_scene.items()))}
 
 
 def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
@@ -216,7 +217,8 @@ def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
         records = [log.chains[i] for i in sorted(log.chains)]
     summary = summarize_tasks(records)
     summary.update(policy=policy, scenes=list(cfg.scenes), starts_per_task=cfg.starts,
-                   ep_len=cfg.ep_len, seed=params.base.seed, elapsed_s=round(time.perf_counter() - t0, 2))
+                   ep_len=cfg.ep_len, seed=params.base.seed,
+                   elapsed_s=round(time.perf_counter() - t0, 2))
     atomic_write_json(out / "results.json", summary)
     return summary
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from mowm.config import ROOT, ParamsError, Params, load_params
+from mowm.config import ROOT, Params, ParamsError, load_params
 from mowm.eval.results import ResultsMismatch, read_jsonl
 from mowm.eval.tasks import evaluate_tasks, summarize_tasks, task_jobs
 

@@ -117,9 +117,11 @@ def test_exp_run_reruns_only_what_reads_policy(repo: Path) -> None:
     without the outputs and fails), recorded as an experiment with the new lr, the workspace up
     to date afterwards."""
     lr = yaml.safe_load((repo / "params.yaml").read_text())["policy"]["lr"] * 3
-    expected = {f"{stage}@{v}" for stage in ("train_policy", "rollout_policy")
+    expected = {f"{stage}@{v}" for stage in ("train_policy", "rollout_policy",
+                                             "rollout_policy_seen", "eval_tasks")
                 for v in variants()} | {"render_report"}
-    fast = ["rollout.seeds=[0]", "rollout.num_sequences=1", "rollout.ep_len=30"]
+    fast = ["rollout.seeds=[0]", "rollout.num_sequences=1", "rollout.ep_len=30",
+            "eval_tasks.ep_len=30"]
     args = ["exp", "run", "-n", "lr3x", "-S", f"policy.lr={lr}"]
     for override in fast:
         args += ["-S", override]

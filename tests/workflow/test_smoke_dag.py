@@ -65,13 +65,25 @@ def test_smoke_dag(smoke_run: SmokeRun) -> None:
         seeds = smoke["rollout"]["seeds"]
         assert [row["seed"] for row in r["seeds"]] == seeds, v
         assert r["num_sequences"] == smoke["rollout"]["num_sequences"] * len(seeds), v
+        seen = json.loads((wf / "results" / profile / "eval" / f"mowm_{v}_seen" /
+                           "results.json").read_text())
+        assert seen["split"] == "seen" and seen["scene"] == ",".join(
+            smoke["rollout"]["seen_scenes"]), v
+        assert seen["num_sequences"] == r["num_sequences"], v
+        tasks = json.loads((wf / "results" / profile / "eval_tasks" / f"mowm_{v}" /
+                            "results.json").read_text())
+        assert sorted(tasks["per_task"]) == sorted(smoke["eval_tasks"]["tasks"]), v
+    summary = json.loads((wf / "reports" / profile / "summary.json").read_text())
+    assert set(summary["variants"]) == set(variants)
+    assert all({"seen", "unseen", "tasks"} <= set(e) for e in summary["variants"].values())
 
     # every rule that ran left its log, and the heavy ones a benchmark
     for rule, stem in (("generate_sim_data", profile), ("eval_expert", f"{profile}_{scene}"),
                        ("pretrain_encoder", profile), ("cache_tokens", profile),
                        ("train_latent_wm", profile), ("train_latent_decoder", profile),
                        ("train_pixel_wm", profile), ("cache_features", profile),
-                       *((r, f"{profile}_{v}") for r in ("train_policy", "rollout_policy")
+                       *((r, f"{profile}_{v}") for r in ("train_policy", "rollout_policy",
+                                                         "rollout_policy_seen", "eval_tasks")
                          for v in variants)):
         assert (wf / "logs" / rule / f"{stem}.log").is_file(), rule
         assert (wf / "benchmarks" / rule / f"{stem}.tsv").is_file(), rule
@@ -113,7 +125,8 @@ def test_a_params_change_reruns_exactly_its_readers(smoke_run: SmokeRun) -> None
         overlay.write_text(original)
     assert proc.returncode == 0, proc.stdout[-3000:]
     n = len(yaml.safe_load((ROOT / "params.yaml").read_text())["policy"]["variants"])
-    assert _jobs(proc.stdout) == {"train_policy": n, "rollout_policy": n, "render_report": 1,
+    assert _jobs(proc.stdout) == {"train_policy": n, "rollout_policy": n,
+                                  "rollout_policy_seen": n, "eval_tasks": n, "render_report": 1,
                                   "all": 1}, proc.stdout[-3000:]
 
 

@@ -16,6 +16,13 @@ rollout:
   num_sequences: 2
   ep_len: 60               # short subtasks: the untrained smoke policies fail them all
   videos: 1
+  seen_scenes: [A]
+eval_tasks:
+  scenes: [A]
+  tasks: [open_drawer, turn_on_led]
+  starts: 1
+  ep_len: 60
+  workers: 1
 sim_report:
   starts: 1
   scenes: [D]

@@ -1,0 +1,204 @@
+"""Policy recipe arms: fit, closed loop from training starts, single-task success, seen chains.
+
+Each arm is a policy overlay (e.g. batch size, lr, head) trained with the stage's own command
+(``mowm train-policy``) on a DAG working directory's clips (``--run-dir``: data/clips, data/text,
+and data/features + models/ for the world-model variants), in ``<work>/<arm>/``. Then, per arm:
+
+* ``fit``: the action error of DDIM samples on 256 random training clips and 256 validation
+  (scene D) clips, and R^2 = 1 - MSE / Var of the demonstrated actions (dims 0-5);
+* ``starts``: experiments/diagnose_policy.py: training subtasks from their recorded start states
+  with the training and the evaluation instruction (``--starts`` windows);
+* ``tasks``: ``mowm eval-tasks`` (the default params: every task, seen scenes in turn);
+* ``chains``: ``mowm rollout-policy --split seen`` (seen chains, ``--seeds`` x ``--chains``).
+
+One JSON row per arm goes to ``--out``; ``--summary`` prints the table. Arms are named in
+:data:`ARMS`; run some with ``--arms``:
+
+    python experiments/policy_recipe.py --run-dir /path/to/run --variant state \\
+        --arms b32_lr3e-4 b256_lr1e-3 --out experiments/results/policy_recipe.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ("pretrain_encoder", "latent_wm", "latent_decoder", "pixel_wm")
+ARMS: dict[str, str] = {
+    # the recipe before (policy.batch_size 32, lr 3e-4), then larger batches, higher lr, heads
+    "b32_lr3e-4_1200": "steps: 1200, batch_size: 32, lr: 0.0003, warmup: 50",
+    "b256_lr3e-4_3000": "steps: 3000, batch_size: 256, lr: 0.0003, warmup: 100",
+    "b256_lr1e-3_1500": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100",
+    "b256_lr1e-3_3000": "steps: 3000, batch_size: 256, lr: 0.001, warmup: 100",
+    "b256_lr1e-3_1500_global": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                               "head_global: true",
+    "mlp512_b256_lr1e-3_3000": "steps: 3000, batch_size: 256, lr: 0.001, warmup: 100, "
+                               "head: mlp, head_width: 512",
+    "b128_lr1e-3_2000": "steps: 2000, batch_size: 128, lr: 0.001, warmup: 100",
+}
+FIT_CLIPS = 256
+
+
+def mowm(d: Path, *args: str) -> float:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "mowm.cli", *args, "--params", "params.yaml", "--params",
+           "overlay.yaml"]
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, cwd=d, env=env, capture_output=True, text=True)
+    with (d / "log.txt").open("a") as f:
+        f.write(f"$ {' '.join(cmd)}\n{p.stdout}{p.stderr}\n")
+    if p.returncode != 0:
+        raise RuntimeError(f"{d}: {' '.join(args)} failed:\n{p.stderr[-2000:]}")
+    return time.perf_counter() - t0
+
+
+def prepare(run_dir: Path, d: Path, arm: str, seed: int, seeds: int, chains: int) -> None:
+    d.mkdir(parents=True, exist_ok=True)
+    if not (d / "data").exists():
+        (d / "data").symlink_to(run_dir / "data")
+        (d / "models").mkdir()
+        for m in MODELS:
+            if (run_dir / "models" / m).exists():
+                (d / "models" / m).symlink_to(run_dir / "models" / m)
+        (d / "params.yaml").symlink_to(ROOT / "params.yaml")
+    policy = ARMS[arm]
+    steps = int(policy.split("steps:")[1].split(",")[0])
+    (d / "overlay.yaml").write_text(
+        f"base: {{seed: {seed}, threads: 1}}\n"
+        f"policy: {{{policy}, threads: 1, eval_every: {steps}, checkpoint_every: {steps}}}\n"
+        f"rollout: {{seeds: {list(range(seeds))}, num_sequences: {chains}, videos: 0}}\n"
+        "eval: {workers: 1, videos: 0}\n"
+        "eval_tasks: {workers: 1}\n"
+        "tracking: {uri: sqlite:///mlflow.db}\n")
+
+
+def fit(d: Path, variant: str) -> dict[str, float]:
+    """Sample error and R^2 on training and validation clips (in ``d``)."""
+    code = f"""
+import json, numpy as np, torch
+from mowm.config import load_params
+from mowm.encoders.text import load_text_embeddings
+from mowm.paths import clips_split, text_file
+from mowm.policy import load_policy
+from mowm.policy.data import PolicyClips
+from mowm.policy.features import features_dir
+from mowm.policy.train import evaluate
+torch.set_num_threads(1)
+params = load_params("params.yaml", "overlay.yaml")
+m = load_policy("models/policy/" + params.base.profile + "/{variant}", "cpu")
+text = load_text_embeddings(text_file(params))
+out = {{}}
+for split in ("training", "validation"):
+    ds = PolicyClips(clips_split(params, split), features_dir(params, split), text, m.needs())
+    ii = np.random.default_rng(0).choice(len(ds), min({FIT_CLIPS}, len(ds)), replace=False)
+    b = ds.__getitems__(sorted(int(i) for i in ii))
+    r = evaluate(m, b, params.policy.execute_steps)
+    var = float(b["actions"][..., :6].var(0).mean())
+    out[split] = {{"action_mse": r["action_mse"], "r2": 1 - r["action_mse"] / var,
+                   "gripper_acc": r["gripper_acc"]}}
+print(json.dumps(out))
+"""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    p = subprocess.run([sys.executable, "-c", code], cwd=d, env=env, capture_output=True,
+                       text=True, check=True)
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def starts(d: Path, variant: str, n: int) -> dict[str, float]:
+    out = d / "starts.jsonl"
+    out.unlink(missing_ok=True)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    subprocess.run([sys.executable, str(ROOT / "experiments" / "diagnose_policy.py"), "--dir",
+                    str(d), "--variant", variant, "--params", "params.yaml", "overlay.yaml",
+                    "--n", str(n), "--modes", "policy/train", "policy/eval", "--out",
+                    str(out)], env=env, capture_output=True, text=True, check=True)
+    rows = [json.loads(x) for x in out.read_text().splitlines()]
+    return {m: sum(r["success"] for r in rows if r["mode"] == m) /
+            max(1, sum(r["mode"] == m for r in rows)) for m in ("policy/train", "policy/eval")}
+
+
+def run_arm(args: argparse.Namespace, arm: str, seed: int) -> dict[str, Any]:
+    d = args.work.resolve() / f"{args.variant}-{arm}-s{seed}"
+    prepare(args.run_dir.resolve(), d, arm, seed, args.seeds, args.chains)
+    row: dict[str, Any] = {"variant": args.variant, "arm": arm, "policy": ARMS[arm],
+                           "seed": seed, "run_dir": str(args.run_dir)}
+    row["train_s"] = round(mowm(d, "train-policy", "--variant", args.variant, "--no-progress"),
+                           1)
+    row["fit"] = fit(d, args.variant)
+    if "starts" in args.measure:
+        row["starts"] = starts(d, args.variant, args.starts)
+    if "tasks" in args.measure:
+        out = d / "tasks"
+        row["tasks_s"] = round(mowm(d, "eval-tasks", "--variant", args.variant, "--out",
+                                    str(out), "--no-progress"), 1)
+        t = json.loads((out / "results.json").read_text())
+        row["task_success"], row["task_starts"] = t["task_success"], t["starts"]
+    if "chains" in args.measure:
+        out = d / "seen"
+        row["chains_s"] = round(mowm(d, "rollout-policy", "--variant", args.variant, "--split",
+                                     "seen", "--out", str(out), "--no-progress"), 1)
+        r = json.loads((out / "results.json").read_text())
+        row["seen"] = {k: r[k] for k in ("sr1", "sr2", "sr3", "avg_len", "num_sequences")}
+    return row
+
+
+def summary(path: Path) -> str:
+    rows = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+    out = ["| variant | arm | data | train R^2 | val R^2 | starts (train / eval instr.) | "
+           "task success | seen sr1 / avg len (chains) | train s |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        st = r.get("starts")
+        seen = r.get("seen")
+        out.append(
+            f"| {r['variant']} | {r['arm']} | {Path(r['run_dir']).name} | "
+            f"{r['fit']['training']['r2']:.3f} | {r['fit']['validation']['r2']:.3f} | "
+            + (f"{st['policy/train']:.2f} / {st['policy/eval']:.2f}" if st else "-") + " | "
+            + (f"{r['task_success']:.3f} ({r['task_starts']})" if "task_success" in r
+               else "-") + " | "
+            + (f"{seen['sr1']:.2f} / {seen['avg_len']:.2f} ({seen['num_sequences']})"
+               if seen else "-") + f" | {r['train_s']:.0f} |")
+    return "\n".join(out)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--run-dir", type=Path)
+    p.add_argument("--variant", default="state")
+    p.add_argument("--arms", nargs="*", default=list(ARMS))
+    p.add_argument("--seed-list", nargs="*", type=int, default=[0])
+    p.add_argument("--measure", nargs="*", default=["starts", "tasks", "chains"])
+    p.add_argument("--starts", type=int, default=40, help="training windows for `starts`")
+    p.add_argument("--seeds", type=int, default=1, help="rollout seeds of `chains`")
+    p.add_argument("--chains", type=int, default=24, help="chains per rollout seed")
+    p.add_argument("--work", type=Path, default=Path("experiments/work/policy_recipe"))
+    p.add_argument("--out", type=Path, default=Path("experiments/results/policy_recipe.jsonl"))
+    p.add_argument("--summary", type=Path)
+    args = p.parse_args()
+    if args.summary:
+        print(summary(args.summary))
+        return
+    if args.run_dir is None or not (args.run_dir / "data" / "clips").is_dir():
+        p.error("--run-dir must be a DAG's working directory (data/clips, data/text)")
+    unknown = sorted(set(args.arms) - set(ARMS))
+    if unknown:
+        p.error(f"unknown arms {unknown}; known: {list(ARMS)}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    for seed in args.seed_list:
+        for arm in args.arms:
+            row = run_arm(args, arm, seed)
+            with args.out.open("a") as f:
+                f.write(json.dumps(row) + "\n")
+            print(json.dumps(row), flush=True)
+    print(summary(args.out))
+
+
+if __name__ == "__main__":
+    main()
