@@ -81,11 +81,14 @@ def test_single_step_condition(cfg: PolicyConfig) -> None:
         h.sample(bad)
 
 
-def test_learns_condition_to_action_mapping() -> None:
+@pytest.mark.parametrize("arch", [{"head": "transformer"},
+                                  {"head": "transformer", "head_global": True},
+                                  {"head": "mlp"}], ids=["transformer", "global", "mlp"])
+def test_learns_condition_to_action_mapping(arch: dict) -> None:
     """~100 steps on 16 fixed pairs whose action chunk is a function of the condition: the
     loss of eq. 7 (fixed noise and timesteps) falls, and is lower with the right condition
-    than with the conditions shuffled."""
-    cfg = tiny_cfg(dim=16, head_width=32, diffusion_steps_train=20)
+    than with the conditions shuffled (every denoiser of mowm.policy.denoisers)."""
+    cfg = tiny_cfg(dim=16, head_width=32, diffusion_steps_train=20, **arch)
     h = _head(cfg)
     g = torch.Generator().manual_seed(0)
     n = 16
@@ -144,3 +147,14 @@ def test_sample_prediction_samples_the_predicted_chunk() -> None:
     h.denoise = lambda *_: chunk  # type: ignore[method-assign]
     out = h.sample(_cond(cfg), generator=torch.Generator().manual_seed(3))
     torch.testing.assert_close(out, chunk, atol=1e-4, rtol=0)
+
+
+def test_mlp_head_reads_fewer_time_steps_than_it_was_built_for() -> None:
+    """The mlp head zero-pads Phi_final past T' (the `none` / `state` fusions give T' = 1)."""
+    cfg = tiny_cfg(head="mlp")
+    h = _head(cfg)
+    one = _cond(cfg, steps=1)
+    assert h.sample(one, generator=torch.Generator().manual_seed(0)).shape == (2, CHUNK,
+                                                                            ACTION_DIM)
+    with pytest.raises(ValueError, match="condition tokens"):
+        h.loss(_cond(cfg, steps=T + 1), torch.zeros(2, CHUNK, ACTION_DIM))
