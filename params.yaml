@@ -39,7 +39,7 @@ eval:                      # CALVIN-protocol evaluation (`mowm eval`)
 
 rollout:                   # `mowm rollout-policy`: CALVIN rollouts, --split unseen | seen
   seeds: [0, 1, 2]         # per seed its own chains (same for every variant) and sampler noise
-  num_sequences: 16        # chains per seed
+  num_sequences: 8         # chains per seed (24 per split over the three seeds)
   ep_len: 270              # max steps per subtask; 99 % of the expert's successes take <= 263
   videos: 2                # mp4s of the first chains of the first seed
   seen_scenes: [A, B, C]   # `--split seen`: chain i of a seed on seen_scenes[i % 3] (the
@@ -48,7 +48,7 @@ rollout:                   # `mowm rollout-policy`: CALVIN rollouts, --split uns
 eval_tasks:                # `mowm eval-tasks`: single-task success (the per-task table)
   scenes: [A, B, C]        # the seen training scenes, from states no training episode used
   tasks: null              # null: all 34 CALVIN tasks
-  starts: 2                # per task, the scenes in turn (68 starts)
+  starts: 1                # per task, the scenes in turn (34 starts)
   ep_len: 270
   workers: 2
 
@@ -167,18 +167,20 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
                            # 0.055 vs 0.081 after 1200 steps, the `none` variant)
   beta_schedule: squaredcos_cap_v2
   execute_steps: 8         # actions of each sampled chunk executed at rollout (<= chunk)
-  eval_every: 400          # validation action error (scene D clips) every this many steps
+  eval_every: 500          # validation action error (scene D clips) every this many steps
   eval_clips: 64
   threads: 1               # train-policy's torch threads (null: base.threads): two variants
                            # train at once on 2 cores
-  steps: 1200
-  batch_size: 32
-  lr: 0.0003               # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05; 3e-4 for
-                           # this short schedule (val MSE 0.055 vs 0.059 at 1200 steps)
+  steps: 1500
+  batch_size: 256          # with lr 1e-3: the `state` policy fits its training clips with
+                           # R^2 0.72 after 3,000 steps, where batch 32 / lr 3e-4 reached 0.19
+                           # (experiments/results/policy_recipe.md)
+  lr: 0.001                # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05; 1e-3 for
+                           # this short schedule (R^2 0.72 vs 0.57 at 3e-4, batch 256)
   final_lr: 0.0
-  warmup: 50
+  warmup: 100
   weight_decay: 0.05
-  checkpoint_every: 400
+  checkpoint_every: 500
   log_every: 10
 
 pixel_wm:                  # `mowm train-pixel-wm`: G of eq. 1 (SVD UNet + text cross-attention)

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors.torch import load_model
+from safetensors.torch import load_file
 from torch import nn
 
 from mowm.config import PolicyConfig
@@ -155,7 +155,14 @@ def load_policy(path: str | os.PathLike[str], device: str | torch.device = "cpu"
     weights = Path(path) / MODEL_FILE
     if not weights.is_file():
         raise FileNotFoundError(f"{weights}: missing weights of the policy")
-    load_model(model, str(weights), strict=True, device=str(device))
+    state = load_file(str(weights), device=str(device))
+    if not any(k.startswith("head.net.") for k in state):  # saved before mowm.policy.denoisers
+        state = {f"head.net.{k[5:]}" if k.startswith("head.") else k: v
+                 for k, v in state.items()}
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as e:
+        raise ValueError(f"{weights}: weights do not fit {f}: {e}") from None
     model.extra = dict(cfg.get("extra", {}))
     return model.to(device).eval()
 

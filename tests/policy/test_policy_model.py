@@ -126,7 +126,7 @@ def test_policy_params_sections() -> None:
     d, s = load_params(PARAMS).policy, load_params(PARAMS, SMOKE).policy
     assert d.variants == ("concat", "cross_attn", "pixel_only", "latent_only", "none",
                           "adaptive", "state")
-    assert (d.lr, d.weight_decay, d.out) == (3e-4, 0.05, "models/policy")
+    assert (d.lr, d.weight_decay, d.out) == (1e-3, 0.05, "models/policy")
     assert d.prediction == "sample" and PolicyConfig().prediction == "epsilon"  # eq. 7
     assert d.diffusion_steps_sample <= d.diffusion_steps_train and d.sampler == "ddim"
     assert s.variants == d.variants and s.dim < d.dim and s.steps < d.steps
