@@ -25,7 +25,11 @@ data:                      # `mowm generate-sim-data`: play data in CALVIN's for
   tasks_per_episode: 16    # random feasible tasks chained per episode
   val_episodes_per_scene: 2
   workers: 2
-  ann_window: 64           # max frames of a language-annotated window (CALVIN uses 64)
+  ann_window: 360          # max frames of a language-annotated window: 360 (the expert's step
+                           # limit) keeps whole subtasks. CALVIN's 64 kept 56 % of the frames
+                           # (83 % of the expert's subtasks are longer), never the approach
+                           # from the previous task's end that every evaluation start needs
+                           # (`state` task success 0.088 with 64, 0.132 whole; policy_recipe.md)
 
 eval:                      # CALVIN-protocol evaluation (`mowm eval`)
   ep_len: 360              # max steps per subtask (CALVIN's EP_LEN)

@@ -122,6 +122,26 @@ def test_save_load_round_trip(name: str, tmp_path: Path) -> None:
         load_policy(tmp_path / "absent")
 
 
+def test_weights_saved_before_the_denoiser_registry_load(tmp_path: Path) -> None:
+    """A policy saved when the head's modules sat on the head itself (``head.blocks...``, not
+    ``head.net.blocks...``) loads into the same weights; foreign weights are one clear error."""
+    from safetensors.torch import load_file, save_file
+
+    p = _policy("concat").eval()
+    save_policy(p, tmp_path / "new")
+    weights = tmp_path / "new" / "model.safetensors"
+    state = load_file(str(weights))
+    old = {k.replace("head.net.", "head.", 1): v for k, v in state.items()}
+    save_file(old, str(weights))
+    q = load_policy(tmp_path / "new")
+    batch = _batch(p)
+    g = lambda: torch.Generator().manual_seed(3)  # noqa: E731
+    assert torch.equal(q.sample(batch, generator=g()), p.sample(batch, generator=g()))
+    save_file({k: v for k, v in state.items() if "blocks" not in k}, str(weights))
+    with pytest.raises(ValueError, match="weights do not fit"):
+        load_policy(tmp_path / "new")
+
+
 def test_policy_params_sections() -> None:
     d, s = load_params(PARAMS).policy, load_params(PARAMS, SMOKE).policy
     assert d.variants == ("concat", "cross_attn", "pixel_only", "latent_only", "none",
