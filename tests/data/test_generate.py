@@ -104,7 +104,7 @@ def test_tiny_generation_is_a_valid_calvin_dataset(ref: tuple[Path, dict[str, An
         assert lang["info"]["episodes"] == []
         assert emb.shape == (len(ann), 1, 384) and emb.dtype == np.float32
         for (s, e), task, a in zip(lang["info"]["indx"], tasks, ann, strict=True):
-            assert 0 <= s <= e < n and e - s + 1 <= 64
+            assert 0 <= s <= e < n and e - s + 1 <= tiny_params().data.ann_window
             if split == "training":
                 assert a in TRAIN_ANNOTATIONS[task]
             else:
