@@ -21,7 +21,9 @@ data:                      # `mowm generate-sim-data`: play data in CALVIN's for
   root: data/calvin_sim
   train_scenes: [A, B, C]  # training/ split
   val_scenes: [D]          # validation/ split (the unseen scene)
-  episodes_per_scene: 5
+  episodes_per_scene: 20   # ~28 demonstrated subtasks per task over A, B, C. The `state` policy's
+                           # task success: 0.044 with 5 (~7 per task), 0.132 with 35 (~48)
+                           # (policy_recipe.md); generation is cheap next to the policies
   tasks_per_episode: 16    # random feasible tasks chained per episode
   val_episodes_per_scene: 2
   workers: 2

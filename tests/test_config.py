@@ -28,7 +28,7 @@ def test_default_params() -> None:
     assert isinstance(p, Params)
     assert p.base.profile == "default" and p.sim.image_size == 64
     assert p.data.train_scenes == ("A", "B", "C") and isinstance(p.data.train_scenes, tuple)
-    assert p.data.episodes_per_scene == 5
+    assert p.data.episodes_per_scene == 20
     with pytest.raises(dataclasses.FrozenInstanceError):
         p.sim.image_size = 128  # type: ignore[misc]
 
