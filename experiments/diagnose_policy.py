@@ -36,6 +36,9 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path)
     args = p.parse_args()
+    args.dir = args.dir.resolve()
+    if args.out is not None:
+        args.out = args.out.resolve()
     os.chdir(args.dir)
     import torch
 
@@ -100,7 +103,8 @@ def main() -> None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with args.out.open("a") as f:
             for r in rows:
-                f.write(json.dumps({**r, "variant": args.variant, "dir": str(args.dir)}) + "\n")
+                f.write(json.dumps({**r, "variant": args.variant,
+                                    "dir": str(args.dir)}) + "\n")
     by: dict[tuple[str, str], list[bool]] = defaultdict(list)
     for r in rows:
         by[(r["mode"], r["task"])].append(r["success"])

@@ -34,6 +34,7 @@ MODELS = ("pretrain_encoder", "latent_wm", "latent_decoder", "pixel_wm")
 ARMS: dict[str, str] = {
     # the recipe before (policy.batch_size 32, lr 3e-4), then larger batches, higher lr, heads
     "b32_lr3e-4_1200": "steps: 1200, batch_size: 32, lr: 0.0003, warmup: 50",
+    "b32_lr3e-4_3000": "steps: 3000, batch_size: 32, lr: 0.0003, warmup: 50",
     "b256_lr3e-4_3000": "steps: 3000, batch_size: 256, lr: 0.0003, warmup: 100",
     "b256_lr1e-3_1500": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100",
     "b256_lr1e-3_3000": "steps: 3000, batch_size: 256, lr: 0.001, warmup: 100",
@@ -149,6 +150,10 @@ def run_arm(args: argparse.Namespace, arm: str, seed: int) -> dict[str, Any]:
     return row
 
 
+def _f3(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
 def summary(path: Path) -> str:
     rows = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
     out = ["| variant | arm | data | train R^2 | val R^2 | starts (train / eval instr.) | "
@@ -159,7 +164,8 @@ def summary(path: Path) -> str:
         seen = r.get("seen")
         out.append(
             f"| {r['variant']} | {r['arm']} | {Path(r['run_dir']).name} | "
-            f"{r['fit']['training']['r2']:.3f} | {r['fit']['validation']['r2']:.3f} | "
+            f"{_f3(r.get('fit', {}).get('training', {}).get('r2'))} | "
+            f"{_f3(r.get('fit', {}).get('validation', {}).get('r2'))} | "
             + (f"{st['policy/train']:.2f} / {st['policy/eval']:.2f}" if st else "-") + " | "
             + (f"{r['task_success']:.3f} ({r['task_starts']})" if "task_success" in r
                else "-") + " | "
