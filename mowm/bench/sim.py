@@ -4,7 +4,9 @@ Figures (each timed here, on this machine):
 
 * ``physics``: raw ``stepSimulation`` calls per second of the play table;
 * ``control``: 30 Hz control steps per second (8 physics steps, IK, the info dict) without
-  rendering, driven by random but safe actions (:class:`SafeRandomActions`);
+  rendering, driven by random but safe actions (:class:`SafeRandomActions`), and as a fraction
+  of the simulator's ceiling measured in the same run (raw stepSimulation/s / 8: pybullet does
+  no torch FLOPs, so the matmul ceiling of ``mowm bench peak`` does not bound it);
 * ``render``: TinyRenderer frames per second of the static camera for every robot visual
   (mesh, collision, box) at 64, 128 and 200 px, and of the gripper camera and a whole
   static + gripper observation at the default sizes of ``params.sim``;
@@ -29,11 +31,13 @@ import numpy as np
 
 from mowm.bench.core import Figure, Rate, benchmark, measure_rate, quiet_stdout
 from mowm.config import Params
+from mowm.sim.env import CONTROL_HZ, PHYSICS_HZ
 from mowm.sim.observation import rendered
 
 IMAGE_SIZES = (64, 128, 200)
 VISUALS = ("mesh", "collision", "box")
 PHYSICS_CHUNK = 50  # stepSimulation calls per timed call
+PHYSICS_PER_CONTROL = PHYSICS_HZ // CONTROL_HZ  # stepSimulation calls of one control step
 SAFE_BOX = ((-0.2, 0.2), (0.36, 0.52), (0.15, 0.40))  # TCP target box above the free desk (m)
 BARRIER_TIMEOUT = 180.0
 
@@ -123,9 +127,14 @@ def bench_physics(params: Params, scene: str, st: Settings) -> list[Figure]:
         ctrl = _control_rate(env, st, params.base.seed)
     finally:
         env.close()
+    # the simulator does no torch FLOPs: its ceiling is the raw physics rate of this run (a
+    # control step can at best run at stepSimulation/s / 8)
+    ceiling = raw.median / PHYSICS_PER_CONTROL
     return [raw.figure("physics", f"stepSimulation, scene {scene}", "steps/s"),
             ctrl.figure("control", "30 Hz control step (8 physics steps), no rendering",
-                        "steps/s")]
+                        "steps/s"),
+            Figure("control", "control step / physics ceiling (stepSimulation/s / 8)",
+                   100 * ctrl.median / ceiling, "%", detail={"ceiling_steps_s": ceiling})]
 
 
 def bench_render(params: Params, scene: str, st: Settings) -> list[Figure]:

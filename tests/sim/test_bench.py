@@ -94,6 +94,9 @@ def test_bench_sim_quick_end_to_end(tmp_path: Path, capfd: pytest.CaptureFixture
     # a physics step is cheaper than a control step (8 physics steps + IK + info)
     assert by["stepSimulation, scene A"] > 4 * by[
         "30 Hz control step (8 physics steps), no rendering"]
+    # the control step against the simulator's own ceiling of the same run (the 4x above: < 200 %)
+    frac = by["control step / physics ceiling (stepSimulation/s / 8)"]
+    assert 0 < frac < 200
     for v in ("mesh", "collision", "box"):  # more pixels cost more
         assert by[f"static camera 64px, robot {v}"] > by[f"static camera 200px, robot {v}"]
     gen = [f for f in figs if f["section"] == "generate"]
