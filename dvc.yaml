@@ -238,7 +238,10 @@ stages:
         - eval.chain_length
         - eval.workers
         - eval.video_size
-        - rollout
+        - rollout.seeds
+        - rollout.num_sequences
+        - rollout.ep_len
+        - rollout.videos
         - policy.execute_steps
       outs:
         - results/eval/mowm_${item}_${eval.scene}:
@@ -286,6 +289,7 @@ stages:
         - policy.precision
         - sim
         - eval_tasks
+        - eval.sequences_seed
         - policy.execute_steps
       outs:
         - results/eval_tasks/mowm_${item}:
