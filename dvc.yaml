@@ -201,6 +201,7 @@ stages:
         - mowm/policy/__init__.py
         - mowm/policy/blocks.py
         - mowm/policy/data.py
+        - mowm/policy/denoisers.py
         - mowm/policy/features.py
         - mowm/policy/head.py
         - mowm/policy/normalize.py
