@@ -25,9 +25,11 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from policy_curve import mowm as run_stage  # noqa: E402 (the same runner and log)
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("pretrain_encoder", "latent_wm", "latent_decoder", "pixel_wm")
@@ -48,16 +50,8 @@ FIT_CLIPS = 256
 
 
 def mowm(d: Path, *args: str) -> float:
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "mowm.cli", *args, "--params", "params.yaml", "--params",
-           "overlay.yaml"]
-    t0 = time.perf_counter()
-    p = subprocess.run(cmd, cwd=d, env=env, capture_output=True, text=True)
-    with (d / "log.txt").open("a") as f:
-        f.write(f"$ {' '.join(cmd)}\n{p.stdout}{p.stderr}\n")
-    if p.returncode != 0:
-        raise RuntimeError(f"{d}: {' '.join(args)} failed:\n{p.stderr[-2000:]}")
-    return time.perf_counter() - t0
+    """A stage command in ``d`` (experiments/policy_curve.py's runner); its seconds."""
+    return run_stage(d, *args)[1]
 
 
 def prepare(run_dir: Path, d: Path, arm: str, seed: int, seeds: int, chains: int) -> None:
