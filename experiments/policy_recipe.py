@@ -45,6 +45,19 @@ ARMS: dict[str, str] = {
     "mlp512_b256_lr1e-3_3000": "steps: 3000, batch_size: 256, lr: 0.001, warmup: 100, "
                                "head: mlp, head_width: 512",
     "b128_lr1e-3_2000": "steps: 2000, batch_size: 128, lr: 0.001, warmup: 100",
+    "b256_lr1e-3_6000": "steps: 6000, batch_size: 256, lr: 0.001, warmup: 100",
+    "b256_lr1e-3_1500_sincos": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                               "angles: sincos",
+    # session 9: EMA weights, noise on the pooled text (language generalisation)
+    "b256_lr1e-3_1500_ema": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, ema: 0.995",
+    "b256_lr1e-3_1500_tn0.3": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                              "text_noise: 0.3",
+    "b256_lr1e-3_1500_tn0.6": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                              "text_noise: 0.6",
+    "b256_lr1e-3_1500_para": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                             "paraphrases: true",
+    "b256_lr1e-3_1500_para_tn0.3": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                                   "paraphrases: true, text_noise: 0.3",
 }
 FIT_CLIPS = 256
 
@@ -54,7 +67,8 @@ def mowm(d: Path, *args: str) -> float:
     return run_stage(d, *args)[1]
 
 
-def prepare(run_dir: Path, d: Path, arm: str, seed: int, seeds: int, chains: int) -> None:
+def prepare(run_dir: Path, d: Path, arm: str, seed: int, seeds: int, chains: int,
+            task_starts: int) -> None:
     d.mkdir(parents=True, exist_ok=True)
     if not (d / "data").exists():
         (d / "data").symlink_to(run_dir / "data")
@@ -70,7 +84,7 @@ def prepare(run_dir: Path, d: Path, arm: str, seed: int, seeds: int, chains: int
         f"policy: {{{policy}, threads: 1, eval_every: {steps}, checkpoint_every: {steps}}}\n"
         f"rollout: {{seeds: {list(range(seeds))}, num_sequences: {chains}, videos: 0}}\n"
         "eval: {workers: 1, videos: 0}\n"
-        "eval_tasks: {workers: 1}\n"
+        f"eval_tasks: {{workers: 1, starts: {task_starts}}}\n"
         "tracking: {uri: sqlite:///mlflow.db}\n")
 
 
@@ -121,7 +135,7 @@ def starts(d: Path, variant: str, n: int) -> dict[str, float]:
 
 def run_arm(args: argparse.Namespace, arm: str, seed: int) -> dict[str, Any]:
     d = args.work.resolve() / f"{args.variant}-{arm}-s{seed}"
-    prepare(args.run_dir.resolve(), d, arm, seed, args.seeds, args.chains)
+    prepare(args.run_dir.resolve(), d, arm, seed, args.seeds, args.chains, args.task_starts)
     row: dict[str, Any] = {"variant": args.variant, "arm": arm, "policy": ARMS[arm],
                            "seed": seed, "run_dir": str(args.run_dir)}
     row["train_s"] = round(mowm(d, "train-policy", "--variant", args.variant, "--no-progress"),
@@ -176,6 +190,7 @@ def main() -> None:
     p.add_argument("--seed-list", nargs="*", type=int, default=[0])
     p.add_argument("--measure", nargs="*", default=["starts", "tasks", "chains"])
     p.add_argument("--starts", type=int, default=40, help="training windows for `starts`")
+    p.add_argument("--task-starts", type=int, default=1, help="starts per task of `tasks`")
     p.add_argument("--seeds", type=int, default=1, help="rollout seeds of `chains`")
     p.add_argument("--chains", type=int, default=24, help="chains per rollout seed")
     p.add_argument("--work", type=Path, default=Path("experiments/work/policy_recipe"))

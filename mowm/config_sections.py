@@ -67,6 +67,11 @@ class DataConfig:
     val_episodes_per_scene: int = 2
     workers: int = 2
     ann_window: int = 64
+    action_noise: float = 0.0  # DART: noise std on the executed arm actions (labels clean)
+
+    def __post_init__(self) -> None:
+        if self.action_noise < 0:
+            raise ParamsError(f"data.action_noise: {self.action_noise} must be >= 0")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -332,6 +337,11 @@ class PolicyConfig(TrainSection):
     eval_clips: int = 64  # validation clips (scene D) of that error
     threads: int | None = None  # torch threads of train-policy (None: base.threads); 1 lets
     # Snakemake train two variants at once on 2 cores
+    ema: float = 0.0  # decay of the EMA weights evaluated and saved (mowm.train.ema); 0: none
+    text_noise: float = 0.0  # training only: Gaussian noise of this norm on the pooled text
+    angles: str = "raw"  # robot_obs / scene_obs Euler angles: raw | sincos (they wrap at +-pi)
+    paraphrases: bool = False  # training only: each draw of a clip takes a random instruction
+    # of its task from the training split (mowm.policy.data.PolicyClips)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -352,6 +362,10 @@ class PolicyConfig(TrainSection):
             raise ParamsError(f"policy.prediction: {self.prediction!r} is not epsilon|sample")
         if self.head not in ("transformer", "mlp"):
             raise ParamsError(f"policy.head: {self.head!r} is not transformer|mlp")
+        if self.angles not in ("raw", "sincos"):
+            raise ParamsError(f"policy.angles: {self.angles!r} is not raw|sincos")
+        if self.text_noise < 0:
+            raise ParamsError(f"policy.text_noise: {self.text_noise} must be >= 0")
         if self.execute_steps < 1:
             raise ParamsError("policy.execute_steps: must be >= 1")
 

@@ -10,9 +10,13 @@ An episode starts from a random valid initial state of CALVIN's symbolic model, 
 the feasible and well-posed ones, run its expert plan for at most ``max_task_steps`` steps and
 stop as soon as the oracle reports the task done. Frame ``i`` is the observation at step ``i``
 with the action taken from it (``rel_actions``: the relative action, ``actions``: the absolute
-action it resolved to). A task solved by the action of frame ``i`` ends at frame ``i + 1``
-(the first frame whose observation shows it done); the episode closes with one frame holding
-the final observation and a "hold still" action, so every end frame exists.
+action it resolved to). With ``action_noise`` > 0 (DART, Laskey et al. 2017) the arm part of
+every executed task action is the expert's plus Gaussian noise of that std: ``rel_actions``
+keeps the expert's action (the label, from the state the noise led to; the closed-loop plans
+correct it), ``actions`` what the executed one resolved to. A task solved by the action of
+frame ``i`` ends at frame ``i + 1`` (the first frame whose observation shows it done); the
+episode closes with one frame holding the final observation and a "hold still" action, so every
+end frame exists.
 """
 
 from __future__ import annotations
@@ -71,6 +75,7 @@ class EpisodeConfig:
     gripper_camera: bool = False
     gripper_image_size: int = 64
     robot_visual: str = "collision"
+    action_noise: float = 0.0  # DART: std of the noise on the executed arm action (not the label)
 
     def fingerprint(self) -> dict[str, Any]:
         """A JSON-able dict; a staged job is reused only when its fingerprint matches (the
@@ -161,9 +166,13 @@ def run_episode(job: Job, cfg: EpisodeConfig, sink: Sink | None = None,
         frame = 0
         log: list[dict[str, Any]] = []
 
-        def record(rel: np.ndarray) -> dict:
+        def record(rel: np.ndarray, noisy: bool = False) -> dict:
             nonlocal frame, obs
-            new_obs, _, _, info = env.step(rel)
+            executed = rel
+            if noisy and cfg.action_noise > 0:  # DART: the label stays the expert's action
+                executed = rel.copy()
+                executed[:6] = np.clip(rel[:6] + rng.normal(0.0, cfg.action_noise, 6), -1, 1)
+            new_obs, _, _, info = env.step(executed)
             if sink is not None:
                 sink(frame, frame_arrays(obs, rel, env.last_abs_action))
             frame += 1
@@ -195,7 +204,7 @@ def run_episode(job: Job, cfg: EpisodeConfig, sink: Sink | None = None,
                     action = next(plan)
                 except StopIteration:
                     break
-                info = record(clean_action(action))
+                info = record(clean_action(action), noisy=True)
                 if oracle.get_task_info_for_set(start_info, info, {task}):
                     end = frame
                     break

@@ -32,7 +32,7 @@ from torch import nn
 from mowm.config import PolicyConfig
 from mowm.policy.fusion import FUSIONS, build_fusion
 from mowm.policy.head import DiffusionHead, HeadCondition
-from mowm.policy.normalize import Normalizer, snap_gripper
+from mowm.policy.normalize import ROBOT_ANGLES, Normalizer, angle_features, snap_gripper
 from mowm.train.checkpoint import save_model_atomic, write_json_atomic
 
 FORMAT = "mowm-policy/1"
@@ -40,9 +40,11 @@ CONFIG_FILE = "model_config.json"
 MODEL_FILE = "model.safetensors"
 ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "head_depth",
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
-             "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction")
+             "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
+             "angles")
 # keys a model saved before they existed lacks
-ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False}
+ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
+                 "angles": "raw"}
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 
@@ -65,11 +67,13 @@ class Policy(nn.Module):
         self.extra: dict[str, Any] = {}  # saved with the config (e.g. world model hashes)
         self.fusion = build_fusion(variant, cfg, c_low=c_low, c_latent=c_latent, d_text=d_text,
                                    n_tokens=n_tokens, image_size=image_size)
+        self.angles = ROBOT_ANGLES if cfg.angles == "sincos" else ()
+        state_in = state_dim + len(self.angles)
         self.head = DiffusionHead(cfg, cond_dim=cfg.dim, n_tokens=n_tokens, steps=T,
-                                  state_dim=state_dim, text_dim=d_text, chunk=chunk,
+                                  state_dim=state_in, text_dim=d_text, chunk=chunk,
                                   action_dim=action_dim)
         self.action_norm = Normalizer(action_dim, "minmax")
-        self.state_norm = Normalizer(state_dim, "meanstd")
+        self.state_norm = Normalizer(state_in, "meanstd")
 
     def needs(self) -> tuple[str, ...]:
         """Batch keys the policy reads (besides ``actions`` for the loss): the fusion's
@@ -83,8 +87,14 @@ class Policy(nn.Module):
         :func:`mowm.policy.normalize.clip_statistics`); ``scene_obs`` for the variants that
         read it (``state``)."""
         self.action_norm.fit(actions)
-        self.state_norm.fit(robot_obs)
+        self.state_norm.fit(self.state_features(robot_obs))
         self.fusion.fit_statistics(scene_obs)
+
+    def state_features(self, robot_obs: torch.Tensor) -> torch.Tensor:
+        """``robot_obs`` as the head reads it (before normalising): with ``policy.angles:
+        sincos`` the TCP's Euler angles as sines and cosines
+        (:func:`~mowm.policy.normalize.angle_features`)."""
+        return angle_features(robot_obs, self.angles) if self.angles else robot_obs
 
     def condition(self, batch: Mapping[str, Any]) -> HeadCondition:
         """Phi_final of the fusion (eq. 4-6) plus the normalised state and the text."""
@@ -92,8 +102,12 @@ class Policy(nn.Module):
             if batch.get(k) is None:
                 raise ValueError(f"policy batch needs {k!r}")
         tokens = self.fusion(**{k: batch.get(k) for k in self.fusion.needs()})
-        return HeadCondition(tokens=tokens, state=self.state_norm.normalize(batch["robot_obs"]),
-                             text=batch["text_pooled"])
+        text = batch["text_pooled"]
+        if self.training and self.cfg.text_noise > 0:  # an augmentation for unseen phrasings
+            noise = torch.randn_like(text)
+            text = text + noise * (self.cfg.text_noise / text.shape[-1] ** 0.5)
+        state = self.state_norm.normalize(self.state_features(batch["robot_obs"]))
+        return HeadCondition(tokens=tokens, state=state, text=text)
 
     def loss(self, batch: Mapping[str, Any],
              generator: torch.Generator | None = None) -> torch.Tensor:

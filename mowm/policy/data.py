@@ -6,6 +6,11 @@ streams asked for), ``frame`` [3, H, W] (the current frame; for variants that re
 ``text_pooled`` [D_text] (the instruction's pooled embedding), ``robot_obs`` [15],
 ``scene_obs`` [24] (for variants that read it) and ``actions`` [chunk, 7] (raw
 ``rel_actions``).
+
+With ``paraphrases`` (``policy.paraphrases``, training only) each draw of a clip takes the
+pooled embedding of a random one of the split's instructions for the clip's task (drawn from
+torch's global RNG, which the trainer's checkpoints restore), so the instruction says which
+task, never which demonstration: an augmentation for the held-out evaluation phrases.
 """
 
 from __future__ import annotations
@@ -28,7 +33,8 @@ class PolicyClips(Dataset):
 
     def __init__(self, clips_dir: str | os.PathLike[str], features_dir: str | os.PathLike[str],
                  text: TextEmbeddings, needs: tuple[str, ...], *,
-                 hashes: dict[str, str] | None = None, limit: int | None = None) -> None:
+                 hashes: dict[str, str] | None = None, limit: int | None = None,
+                 paraphrases: bool = False) -> None:
         self.clips = ClipDataset(clips_dir)
         self.needs = tuple(needs)
         streams = [s for s in ("phi_pixel", "phi_latent") if s in self.needs]
@@ -44,6 +50,30 @@ class PolicyClips(Dataset):
         lang = idx["lang_index"][self.clips.clips[:self.n]]
         self.text_rows = text.rows([self.clips.anns[int(i)] for i in lang])
         self.pooled = text.pooled
+        self.choices: np.ndarray | None = None  # [n, K] text rows of the clip's task, padded
+        self.n_choices: np.ndarray | None = None
+        if paraphrases:
+            by_task: dict[str, list[int]] = {}
+            for ann, task in zip(self.clips.anns, self.clips.tasks, strict=True):
+                rows = by_task.setdefault(task, [])
+                r = int(text.rows([ann])[0])
+                if r not in rows:
+                    rows.append(r)
+            k = max(len(v) for v in by_task.values())
+            table = {t: v + [v[0]] * (k - len(v)) for t, v in by_task.items()}
+            tasks = [self.clips.tasks[int(i)] for i in lang]
+            self.choices = np.asarray([table[t] for t in tasks], dtype=np.int64)
+            self.n_choices = np.asarray([len(by_task[t]) for t in tasks], dtype=np.int64)
+
+    def _text(self, ix: np.ndarray) -> torch.Tensor:
+        """Pooled text of clips ``ix`` (a random paraphrase of the task with ``paraphrases``)."""
+        rows = self.text_rows[ix]
+        if self.choices is not None:
+            assert self.n_choices is not None
+            u = torch.rand(len(ix), dtype=torch.float64).numpy()
+            pick = np.minimum((u * self.n_choices[ix]).astype(np.int64), self.n_choices[ix] - 1)
+            rows = self.choices[ix, pick]
+        return torch.from_numpy(self.pooled[rows].copy())
 
     def __len__(self) -> int:
         return self.n
@@ -51,7 +81,7 @@ class PolicyClips(Dataset):
     def __getitem__(self, i: int) -> dict[str, Any]:
         c = self.clips[i]
         item: dict[str, Any] = {
-            "text_pooled": torch.from_numpy(self.pooled[self.text_rows[i]].copy()),
+            "text_pooled": self._text(np.asarray([i]))[0],
             "robot_obs": c["robot_obs"].float(),
             "actions": c["actions"].float(),
         }
@@ -75,7 +105,7 @@ class PolicyClips(Dataset):
         idx = self.clips.index
         rows = idx["clip_frame_rows"][c]  # [B, T+1]
         out: dict[str, torch.Tensor] = {
-            "text_pooled": torch.from_numpy(self.pooled[self.text_rows[ix]].copy()),
+            "text_pooled": self._text(ix),
             "robot_obs": torch.from_numpy(idx["robot_obs"][rows[:, 0]].astype(np.float32)),
             "actions": torch.from_numpy(idx["actions"][c].astype(np.float32)),
         }

@@ -20,6 +20,21 @@ from torch import nn
 
 MODES = ("minmax", "meanstd")
 GRIPPER_DIM = 6  # the gripper entry of CALVIN's 7-d relative action
+ROBOT_ANGLES = (3, 4, 5)  # robot_obs: the TCP's Euler angles
+SCENE_ANGLES = (9, 10, 11, 15, 16, 17, 21, 22, 23)  # scene_obs: the three blocks' Euler angles
+ANGLE_MODES = ("raw", "sincos")
+
+
+def angle_features(x: torch.Tensor, dims: tuple[int, ...]) -> torch.Tensor:
+    """``x`` [..., D] -> [..., D + len(dims)]: each angle entry ``dims`` replaced by its sine,
+    its cosine appended (``policy.angles: sincos``). CALVIN's Euler angles wrap at +-pi: the
+    TCP's roll, pointing down, sits at +-3.14 and flips sign between nearly equal poses
+    (99.8 % of the default training frames), so a standardised raw angle is noise."""
+    idx = torch.as_tensor(dims, dtype=torch.long, device=x.device)
+    a = x.index_select(-1, idx)
+    out = x.clone()
+    out[..., idx] = torch.sin(a)
+    return torch.cat([out, torch.cos(a)], dim=-1)
 
 
 class Normalizer(nn.Module):
@@ -94,4 +109,5 @@ def clip_statistics(dataset: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Ten
     return actions.reshape(-1, actions.shape[-1]), robot_obs, scene_obs
 
 
-__all__ = ["GRIPPER_DIM", "MODES", "Normalizer", "clip_statistics", "snap_gripper"]
+__all__ = ["ANGLE_MODES", "GRIPPER_DIM", "MODES", "ROBOT_ANGLES", "SCENE_ANGLES", "Normalizer",
+           "angle_features", "clip_statistics", "snap_gripper"]

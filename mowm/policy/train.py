@@ -78,7 +78,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
                    n_tokens=n_tokens, image_size=clips.image_size, T=clips.T,
                    chunk=clips.chunk_len)
     train = PolicyClips(clips_split(params, "training"), features_dir(params, "training"), text,
-                        model.needs(), hashes=hashes)
+                        model.needs(), hashes=hashes, paraphrases=cfg.paraphrases)
     val = PolicyClips(clips_split(params, "validation"), features_dir(params, "validation"),
                       text, model.needs(), hashes=hashes, limit=cfg.eval_clips)
     model.fit_statistics(*clip_statistics(train.clips))  # scene_obs: the `state` variant

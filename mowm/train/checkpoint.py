@@ -141,8 +141,10 @@ def save_model_atomic(model: torch.nn.Module, path: Path) -> None:
 
 def save_checkpoint(ckpt_dir: Path, step: int, model: torch.nn.Module,
                     optimizer: torch.optim.Optimizer, rng_states: list[dict[str, Any]],
-                    state: Mapping[str, Any], keep: int = 2) -> Path:
-    """Write ``step_%08d/`` atomically, then prune to the ``keep`` newest; returns its path."""
+                    state: Mapping[str, Any], keep: int = 2,
+                    extra_tensors: Mapping[str, torch.Tensor] | None = None) -> Path:
+    """Write ``step_%08d/`` atomically, then prune to the ``keep`` newest; returns its path.
+    ``extra_tensors`` (e.g. EMA weights, :mod:`mowm.train.ema`) go into the state file."""
     ckpt_dir.mkdir(parents=True, exist_ok=True)
     final = ckpt_dir / f"step_{step:08d}"
     tmp = ckpt_dir / f".{final.name}.tmp-{os.getpid()}"
@@ -152,6 +154,7 @@ def save_checkpoint(ckpt_dir: Path, step: int, model: torch.nn.Module,
     try:
         save_model(model, str(tmp / MODEL_FILE))
         tensors, optim_meta = flatten_optimizer(optimizer.state_dict())
+        tensors.update(extra_tensors or {})
         rng_json = []
         for rank, rs in enumerate(rng_states):
             tensors[f"rng/{rank}/torch"] = rs["torch"]
@@ -222,6 +225,11 @@ def load_checkpoint(ckpt: Checkpoint, model: torch.nn.Module, optimizer: torch.o
     return True
 
 
-__all__ = ["Checkpoint", "latest_checkpoint", "list_checkpoints", "load_checkpoint",
-           "rng_state", "save_checkpoint", "save_model_atomic", "seed_everything",
-           "set_rng_state", "write_json_atomic"]
+def checkpoint_tensors(ckpt: Checkpoint) -> dict[str, torch.Tensor]:
+    """Every tensor of the checkpoint's state file (optimiser, RNG, ``extra_tensors``)."""
+    return load_file(str(ckpt.path / STATE_FILE))
+
+
+__all__ = ["Checkpoint", "checkpoint_tensors", "latest_checkpoint", "list_checkpoints",
+           "load_checkpoint", "rng_state", "save_checkpoint", "save_model_atomic",
+           "seed_everything", "set_rng_state", "write_json_atomic"]

@@ -35,6 +35,7 @@ class TrainConfig:
     keep_checkpoints: int = 2
     log_every: int = 10
     num_workers: int = 0
+    ema: float = 0.0  # decay of the EMA weights evaluated and saved (mowm.train.ema); 0: none
 
     #: fields that may change between a killed run and its resume: they do not change the
     #: trained weights (pretrain_encoder's probe_* keys only score the result)
@@ -51,6 +52,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.warmup {self.warmup} must be in 0..steps")
         if self.precision not in ("fp32", "bf16"):
             raise ValueError(f"TrainConfig.precision {self.precision!r} is not fp32|bf16")
+        if not 0.0 <= self.ema < 1.0:
+            raise ValueError(f"TrainConfig.ema {self.ema} must be in [0, 1)")
         if self.lr <= 0 or self.final_lr < 0 or self.weight_decay < 0:
             raise ValueError("TrainConfig: lr must be > 0, final_lr and weight_decay >= 0")
 

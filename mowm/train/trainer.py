@@ -19,7 +19,9 @@ its params section), and calls ``Trainer(...).fit()``. The trainer brings
   ``train/*`` metrics sent in batches every ``log_every`` steps, ``val/*`` metrics of an
   optional ``eval_fn`` (run on rank 0 with the RNG state put back afterwards, so evaluation
   never changes training), the checkpoint path as tag ``mowm.checkpoint``, the final
-  ``trainer_state.json`` as an artifact; a tqdm bar with loss and steps/s.
+  ``trainer_state.json`` as an artifact; a tqdm bar with loss and steps/s;
+* with ``ema`` > 0, EMA weights (:mod:`mowm.train.ema`, in the checkpoints too): what
+  ``eval_fn`` sees and what is saved.
 
 The final weights go to ``<out_dir>/model.safetensors`` with ``<out_dir>/trainer_state.json``;
 checkpoints to ``ckpt_dir`` (default ``<out_dir>/checkpoints``).
@@ -27,6 +29,7 @@ checkpoints to ``ckpt_dir`` (default ``<out_dir>/checkpoints``).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -49,6 +52,7 @@ from mowm.train.checkpoint import (
     MODEL_FILE,
     TRAINER_FILE,
     Checkpoint,
+    checkpoint_tensors,
     latest_checkpoint,
     load_checkpoint,
     rng_state,
@@ -65,6 +69,7 @@ from mowm.train.distributed import (
     setup_distributed,
     teardown_distributed,
 )
+from mowm.train.ema import WeightAverage
 from mowm.train.optim import TrainConfig, apply_schedule, build_optimizer
 from mowm.train.precision import precision
 
@@ -190,6 +195,7 @@ class Trainer:
         self._run_id: str | None = None
         self._fingerprint = ""
         self._start_step = 0
+        self._ema: WeightAverage | None = None
 
     # ------------------------------------------------------------------------ data
     def _sampler(self, info: DistInfo, epoch: int) -> DistributedSampler:
@@ -230,6 +236,7 @@ class Trainer:
         seed_everything(cfg.seed + info.rank)
         model = self.model.to(info.device)
         optimizer = build_optimizer(model, cfg)
+        self._ema = WeightAverage(model, cfg.ema) if cfg.ema > 0 else None
         self._fingerprint = run_fingerprint(cfg, self.identity, model, self.dataset)
         seed_everything(cfg.seed + info.rank)  # as if no sample had been read
         ckpt = latest_checkpoint(self.ckpt_dir)
@@ -243,6 +250,9 @@ class Trainer:
             if not load_checkpoint(ckpt, model, optimizer, info.rank, info.world_size):
                 seed_everything(cfg.seed + info.rank + 7919 * ckpt.step)  # other world size
             step, run_id = ckpt.step, ckpt.state.get("run_id")
+            if self._ema is not None:
+                self._ema.load_state_tensors(checkpoint_tensors(ckpt),
+                                             int(ckpt.state.get("ema_steps", step)))
             loss = float(ckpt.state.get("loss", math.nan))
             if info.rank == 0:
                 print(f"resuming from {ckpt.path} (step {step} of {cfg.steps})",
@@ -303,6 +313,8 @@ class Trainer:
                     grad_norm = nn.utils.clip_grad_norm_(model.parameters(), max_norm)
                     optimizer.step()
                     optimizer.zero_grad(set_to_none=True)
+                    if self._ema is not None:
+                        self._ema.step()
                     step += 1
                     loss_value = float(loss.detach().item())
                     if step % cfg.log_every == 0 or step == cfg.steps:
@@ -338,8 +350,9 @@ class Trainer:
             state = rng_state()
             modes = [(m, m.training) for m in model.modules()]
             model.eval()
+            averaged = self._ema.applied() if self._ema is not None else contextlib.nullcontext()
             try:
-                with torch.no_grad(), precision(self.config.precision, info.device):
+                with torch.no_grad(), precision(self.config.precision, info.device), averaged:
                     metrics = dict(self.eval_fn(model, step))
             finally:
                 for m, training in modes:
@@ -359,8 +372,11 @@ class Trainer:
             state = {"config": _jsonable(self.config), "stage": self.stage, "loss": loss,
                      "epoch": step // spe, "world_size": info.world_size,
                      "run_id": self._run_id, "fingerprint": self._fingerprint}
+            extra = None
+            if self._ema is not None:
+                state["ema_steps"], extra = self._ema.steps, self._ema.state_tensors()
             path = save_checkpoint(self.ckpt_dir, step, model, optimizer, states, state,
-                                   keep=self.config.keep_checkpoints)
+                                   keep=self.config.keep_checkpoints, extra_tensors=extra)
             if tracker is not None:
                 tracker.set_tag("mowm.checkpoint", path)
                 tracker.flush()
@@ -370,6 +386,8 @@ class Trainer:
     def _finish(self, model: nn.Module, step: int, loss: float, ckpt: Path | None,
                 info: DistInfo, tracker: Tracker | None) -> TrainResult:
         model_path = self.out_dir / MODEL_FILE
+        if self._ema is not None:
+            self._ema.copy_to_model()  # the averaged weights are the result
         if info.is_main:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             save_model_atomic(model, model_path)

@@ -142,6 +142,42 @@ def test_weights_saved_before_the_denoiser_registry_load(tmp_path: Path) -> None
         load_policy(tmp_path / "new")
 
 
+def test_sincos_angles_make_wrapped_poses_close() -> None:
+    """policy.angles: sincos: two states whose TCP roll is +pi - e and -pi + e (the same pose)
+    give the head nearly the same state; raw angles give it opposite entries."""
+    from mowm.policy.normalize import ROBOT_ANGLES, angle_features
+
+    x = torch.zeros(2, STATE_DIM)
+    x[0, 3], x[1, 3] = 3.14, -3.14
+    f = angle_features(x, ROBOT_ANGLES)
+    assert f.shape == (2, STATE_DIM + 3)
+    assert float((f[0] - f[1]).abs().max()) < 0.01
+    assert B == 2
+    for name in ("state", "concat"):
+        p = _policy(name, tiny_cfg(angles="sincos"))
+        b = {**_batch(p), "robot_obs": x}
+        s = p.condition(b).state
+        assert s.shape == (B, STATE_DIM + 3) and torch.isfinite(p.loss(b))
+        assert float((s[0] - s[1]).abs().max()) < 0.05
+    p = _policy("state")
+    raw = p.condition({**_batch(p), "robot_obs": x}).state
+    assert float((raw[0] - raw[1]).abs().max()) > 0.5
+
+
+def test_text_noise_only_in_training() -> None:
+    """policy.text_noise perturbs the pooled text by about its norm while training, never at
+    evaluation."""
+    p = _policy("state", tiny_cfg(text_noise=0.5))
+    b = _batch(p)
+    p.train()
+    torch.manual_seed(0)
+    delta = p.condition(b).text - b["text_pooled"]
+    assert 0.2 < float(delta.norm(dim=-1).mean()) < 0.9
+    p.eval()
+    assert torch.equal(p.condition(b).text, b["text_pooled"])
+    assert torch.equal(_policy("state").train().condition(b).text, b["text_pooled"])
+
+
 def test_policy_params_sections() -> None:
     d, s = load_params(PARAMS).policy, load_params(PARAMS, SMOKE).policy
     assert d.variants == ("concat", "cross_attn", "pixel_only", "latent_only", "none",
@@ -159,6 +195,8 @@ def test_policy_params_sections() -> None:
     ("policy: {dim: 30, fusion_heads: 4}\n", "divisible"),
     ("policy: {variants: []}\n", "policy.variants"),
     ("policy: {head_layers: 2}\n", "policy.head_layers"),
+    ("policy: {text_noise: -0.1}\n", "policy.text_noise"),
+    ("policy: {angles: degrees}\n", "policy.angles"),
 ])
 def test_bad_policy_params(tmp_path: Path, text: str, key: str) -> None:
     bad = tmp_path / "bad.yaml"

@@ -150,3 +150,42 @@ def test_cli_trains_on_policy_threads_whatever_the_engine_gives(stage2: Params, 
                                 "tags.`mowm.stage` = 'train_policy_none'",
                                 order_by=["attributes.start_time DESC"], max_results=1)[0]
     assert latest.data.tags["mowm.threads"] == "1"
+
+
+def test_paraphrases_draw_instructions_of_the_clips_task(stage2: Params, tmp_path) -> None:
+    """policy.paraphrases: every draw is a training instruction of the clip's own task, the
+    draws vary, and without it a clip keeps its own instruction."""
+    import json
+    import shutil
+
+    from mowm.encoders.text import load_text_embeddings
+    from mowm.paths import clips_split, text_file
+    from mowm.policy.data import PolicyClips
+
+    split = tmp_path / "training"  # the tiny clips, their first two tasks made one
+    shutil.copytree(clips_split(stage2, "training"), split)
+    meta = json.loads((split / "meta.json").read_text())
+    tasks = meta["lang"]["task"]
+    assert len(set(meta["lang"]["ann"])) > 1
+    meta["lang"]["task"] = [tasks[0] if t == tasks[-1] else t for t in tasks]
+    (split / "meta.json").write_text(json.dumps(meta))
+    text = load_text_embeddings(text_file(stage2))
+    args = (split, tmp_path / "no-features", text, ("text_pooled", "robot_obs"))
+    plain, mixed = PolicyClips(*args), PolicyClips(*args, paraphrases=True)
+    ix = list(range(len(plain)))
+    own = plain.__getitems__(ix)["text_pooled"]
+    assert torch.equal(plain.__getitems__(ix)["text_pooled"], own)
+    anns, tasks = plain.clips.anns, plain.clips.tasks
+    lang = plain.clips.index["lang_index"][plain.clips.clips]
+    of_task = {t: {a for a, u in zip(anns, tasks, strict=True) if u == t} for t in tasks}
+    assert any(len(of_task[tasks[int(i)]]) > 1 for i in lang)
+    by_row = {tuple(np.round(text.pooled[i], 6)): s for i, s in enumerate(text.sentences)}
+    torch.manual_seed(0)
+    changed = 0
+    for _ in range(4):
+        got = mixed.__getitems__(ix)["text_pooled"].numpy()
+        for i, row in enumerate(got):
+            s = by_row[tuple(np.round(row, 6))]
+            assert s in of_task[tasks[int(lang[i])]]
+            changed += s != anns[int(lang[i])]
+    assert changed > 0

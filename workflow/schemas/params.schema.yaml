@@ -31,6 +31,7 @@ properties:
       val_episodes_per_scene: {type: integer, minimum: 1}
       workers: {type: integer, minimum: 1}
       ann_window: {type: integer, minimum: 8}
+      action_noise: {type: number, minimum: 0}
   eval:
     type: object
     additionalProperties: false
@@ -210,6 +211,10 @@ properties:
       head_depth: {type: integer, minimum: 1}
       head_heads: {type: integer, minimum: 1}
       head_global: {type: boolean}
+      ema: {type: number, minimum: 0, exclusiveMaximum: 1}
+      text_noise: {type: number, minimum: 0}
+      paraphrases: {type: boolean}
+      angles: {type: string, enum: [raw, sincos]}
       ffn_mult: {type: number, exclusiveMinimum: 0}
       dropout: {type: number, minimum: 0, maximum: 1}
       diffusion_steps_train: {type: integer, minimum: 1}

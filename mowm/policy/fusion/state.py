@@ -2,7 +2,8 @@
 
 The same diffusion head (eq. 7) conditioned on the simulator's own state instead of any
 picture: the scene's ``scene_obs`` [B, 24] (doors, drawer, switches, lights, the three
-blocks' poses), standardised with the training clips' statistics, goes through an MLP to
+blocks' poses; with ``policy.angles: sincos`` their Euler angles as sines and cosines),
+standardised with the training clips' statistics, goes through an MLP to
 ``N_s`` tokens [B, 1, N_s, D]; the robot state and the instruction reach the head as for every
 variant. It bounds what the head, the data and the controller allow: if this row fails, the
 problem is data or control, not vision or the world models.
@@ -15,7 +16,7 @@ from torch import nn
 
 from mowm.config import PolicyConfig
 from mowm.policy.fusion import FUSIONS, SCENE_OBS_DIM, Fusion
-from mowm.policy.normalize import Normalizer
+from mowm.policy.normalize import SCENE_ANGLES, Normalizer, angle_features
 
 HIDDEN = 256
 
@@ -30,8 +31,10 @@ class StateFusion(Fusion):
                  n_tokens: int, image_size: int) -> None:
         super().__init__(cfg, c_low=c_low, c_latent=c_latent, d_text=d_text, n_tokens=n_tokens,
                          image_size=image_size)
-        self.scene_norm = Normalizer(SCENE_OBS_DIM, "meanstd")
-        self.mlp = nn.Sequential(nn.Linear(SCENE_OBS_DIM, HIDDEN), nn.SiLU(),
+        self.angles = SCENE_ANGLES if cfg.angles == "sincos" else ()
+        width = SCENE_OBS_DIM + len(self.angles)
+        self.scene_norm = Normalizer(width, "meanstd")
+        self.mlp = nn.Sequential(nn.Linear(width, HIDDEN), nn.SiLU(),
                                  nn.Linear(HIDDEN, n_tokens * cfg.dim))
         self.pos = nn.Parameter(torch.randn(n_tokens, cfg.dim) * 0.02)
 
@@ -39,9 +42,13 @@ class StateFusion(Fusion):
         """The normaliser's statistics from the training clips' ``scene_obs`` [N, 24]."""
         if scene_obs is None:
             raise ValueError("fusion 'state' needs the training clips' scene_obs statistics")
-        self.scene_norm.fit(scene_obs)
+        self.scene_norm.fit(self._features(scene_obs))
+
+    def _features(self, scene_obs: torch.Tensor) -> torch.Tensor:
+        """With ``policy.angles: sincos`` the blocks' Euler angles as sines and cosines."""
+        return angle_features(scene_obs, self.angles) if self.angles else scene_obs
 
     def fuse(self, **inputs: torch.Tensor) -> torch.Tensor:
         """[B, 24] -> [B, 1, N_s, D]."""
-        x = self.mlp(self.scene_norm.normalize(inputs["scene_obs"]))
+        x = self.mlp(self.scene_norm.normalize(self._features(inputs["scene_obs"])))
         return (x.view(x.shape[0], self.n_tokens, self.dim) + self.pos).unsqueeze(1)
