@@ -68,7 +68,7 @@ def mowm(d: Path, *args: str) -> float:
 
 
 def prepare(run_dir: Path, d: Path, arm: str, seed: int, seeds: int, chains: int,
-            task_starts: int) -> None:
+            task_starts: int, task_scenes: list[str] | None = None) -> None:
     d.mkdir(parents=True, exist_ok=True)
     if not (d / "data").exists():
         (d / "data").symlink_to(run_dir / "data")
@@ -84,7 +84,8 @@ def prepare(run_dir: Path, d: Path, arm: str, seed: int, seeds: int, chains: int
         f"policy: {{{policy}, threads: 1, eval_every: {steps}, checkpoint_every: {steps}}}\n"
         f"rollout: {{seeds: {list(range(seeds))}, num_sequences: {chains}, videos: 0}}\n"
         "eval: {workers: 1, videos: 0}\n"
-        f"eval_tasks: {{workers: 1, starts: {task_starts}}}\n"
+        f"eval_tasks: {{workers: 1, starts: {task_starts}"
+        + (f", scenes: {task_scenes}" if task_scenes else "") + "}\n"
         "tracking: {uri: sqlite:///mlflow.db}\n")
 
 
@@ -135,7 +136,8 @@ def starts(d: Path, variant: str, n: int) -> dict[str, float]:
 
 def run_arm(args: argparse.Namespace, arm: str, seed: int) -> dict[str, Any]:
     d = args.work.resolve() / f"{args.variant}-{arm}-s{seed}"
-    prepare(args.run_dir.resolve(), d, arm, seed, args.seeds, args.chains, args.task_starts)
+    prepare(args.run_dir.resolve(), d, arm, seed, args.seeds, args.chains, args.task_starts,
+            args.task_scenes)
     row: dict[str, Any] = {"variant": args.variant, "arm": arm, "policy": ARMS[arm],
                            "seed": seed, "run_dir": str(args.run_dir)}
     row["train_s"] = round(mowm(d, "train-policy", "--variant", args.variant, "--no-progress"),
@@ -191,6 +193,7 @@ def main() -> None:
     p.add_argument("--measure", nargs="*", default=["starts", "tasks", "chains"])
     p.add_argument("--starts", type=int, default=40, help="training windows for `starts`")
     p.add_argument("--task-starts", type=int, default=1, help="starts per task of `tasks`")
+    p.add_argument("--task-scenes", nargs="*", help="scenes of `tasks` (default eval_tasks')")
     p.add_argument("--seeds", type=int, default=1, help="rollout seeds of `chains`")
     p.add_argument("--chains", type=int, default=24, help="chains per rollout seed")
     p.add_argument("--work", type=Path, default=Path("experiments/work/policy_recipe"))

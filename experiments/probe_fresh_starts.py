@@ -54,7 +54,7 @@ def main() -> None:
             obs = env.reset(scene_obs=scene_obs_for_state(s, env.layout, rng))
             planner.reset()
             start, ok, path = env.get_info(), False, []
-            for k in range(args.ep_len):
+            for _ in range(args.ep_len):
                 a = planner.step(obs, TRAIN_ANNOTATIONS[task][0])
                 obs, _, _, info = env.step(a)
                 path.append([*np.round(obs["robot_obs"][:3], 3).tolist(), round(float(a[6]))])
@@ -63,7 +63,7 @@ def main() -> None:
                     break
             so = np.round(obs["scene_obs"], 3)
             marks = [path[i] for i in (0, 30, 60, 120) if i < len(path)]
-            print(f"{task} trial {trial}: {'success' if ok else 'FAIL'} after {k + 1} steps; "
+            print(f"{task} trial {trial}: {'success' if ok else 'FAIL'} after {len(path)} steps; "
                   f"tcp xyz+grip at 0/30/60/120: {marks}, end {path[-1]}; red {so[6:9]}, "
                   f"blue {so[12:15]}, pink {so[18:21]}", flush=True)
     env.close()
