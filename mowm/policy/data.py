@@ -54,11 +54,10 @@ class PolicyClips(Dataset):
         self.n_choices: np.ndarray | None = None
         if paraphrases:
             by_task: dict[str, list[int]] = {}
-            for ann, task in zip(self.clips.anns, self.clips.tasks, strict=True):
+            for r, task in zip(text.rows(self.clips.anns), self.clips.tasks, strict=True):
                 rows = by_task.setdefault(task, [])
-                r = int(text.rows([ann])[0])
-                if r not in rows:
-                    rows.append(r)
+                if int(r) not in rows:
+                    rows.append(int(r))
             k = max(len(v) for v in by_task.values())
             table = {t: v + [v[0]] * (k - len(v)) for t, v in by_task.items()}
             tasks = [self.clips.tasks[int(i)] for i in lang]
