@@ -1,6 +1,7 @@
-"""Two figures cited in policy_recipe.md: how much of the expert's subtasks 64-frame annotation
-windows cover, and how often an evaluation phrase's nearest training phrase (MiniLM, cosine)
-belongs to the right task.
+"""Figures cited in policy_recipe.md: how much of the expert's subtasks 64-frame annotation
+windows cover, how often an evaluation phrase's nearest training phrase (MiniLM, cosine)
+belongs to the right task, and how close the pooled embeddings of two instructions that differ
+only in the block's colour are (raw, and standardised per dimension over every phrase).
 
     python experiments/data_language_stats.py <dataset root>/mowm_generate.json
 """
@@ -37,7 +38,23 @@ def language() -> None:
           f" confused: {wrong}")
 
 
+def colour(a: str = "lift the red block from the table",
+           b: str = "lift the blue block from the table") -> None:
+    phrases = list(dict.fromkeys([p for ps in TRAIN_ANNOTATIONS.values() for p in ps]
+                                 + list(EVAL_ANNOTATIONS.values())))
+    e = embed_sentences(phrases).reshape(len(phrases), -1).astype(np.float64)
+    z = (e - e.mean(0)) / e.std(0)
+
+    def cos(m: np.ndarray) -> float:
+        x, y = m[phrases.index(a)], m[phrases.index(b)]
+        return float(x @ y / np.linalg.norm(x) / np.linalg.norm(y))
+
+    print(f"cosine of {a!r} and {b!r}: raw {cos(e):.2f}, standardised over "
+          f"{len(phrases)} phrases {cos(z):.2f}")
+
+
 if __name__ == "__main__":
     if len(sys.argv) > 1:
         windows(sys.argv[1])
     language()
+    colour()
