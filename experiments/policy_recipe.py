@@ -58,6 +58,13 @@ ARMS: dict[str, str] = {
                              "paraphrases: true",
     "b256_lr1e-3_1500_para_tn0.3": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                                    "paraphrases: true, text_noise: 0.3",
+    # session 10: the blocks relative to the TCP, the instruction in the scene MLP
+    "b256_lr1e-3_1500_rel": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                            "scene_relative: true",
+    "b256_lr1e-3_1500_rel_text": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                                 "scene_relative: true, scene_text: true",
+    "b256_lr1e-3_1500_text": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                             "scene_text: true",
 }
 FIT_CLIPS = 256
 

@@ -342,6 +342,8 @@ class PolicyConfig(TrainSection):
     angles: str = "raw"  # robot_obs / scene_obs Euler angles: raw | sincos (they wrap at +-pi)
     paraphrases: bool = False  # training only: each draw of a clip takes a random instruction
     # of its task from the training split (mowm.policy.data.PolicyClips)
+    scene_relative: bool = False  # `state`: the blocks' positions relative to the TCP as inputs
+    scene_text: bool = False  # `state`: the instruction as an input of the scene MLP
 
     def __post_init__(self) -> None:
         super().__post_init__()

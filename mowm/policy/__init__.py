@@ -41,10 +41,10 @@ MODEL_FILE = "model.safetensors"
 ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "head_depth",
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
              "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
-             "angles")
+             "angles", "scene_relative", "scene_text")
 # keys a model saved before they existed lacks
 ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
-                 "angles": "raw"}
+                 "angles": "raw", "scene_relative": False, "scene_text": False}
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 
@@ -88,7 +88,7 @@ class Policy(nn.Module):
         read it (``state``)."""
         self.action_norm.fit(actions)
         self.state_norm.fit(self.state_features(robot_obs))
-        self.fusion.fit_statistics(scene_obs)
+        self.fusion.fit_statistics(scene_obs, robot_obs)
 
     def state_features(self, robot_obs: torch.Tensor) -> torch.Tensor:
         """``robot_obs`` as the head reads it (before normalising): with ``policy.angles:

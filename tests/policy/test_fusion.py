@@ -26,7 +26,8 @@ NAMES = FUSIONS.names()
 def _build(name: str, cfg: PolicyConfig, seed: int = 0) -> Fusion:
     torch.manual_seed(seed)
     f = build_fusion(name, cfg, **DIMS)
-    f.fit_statistics(make_inputs(64, seed=99)["scene_obs"])  # a no-op for most variants
+    x = make_inputs(64, seed=99)
+    f.fit_statistics(x["scene_obs"], x["robot_obs"])  # a no-op for most variants
     return f
 
 
@@ -55,7 +56,8 @@ def test_registry_key_is_file_name(name: str) -> None:
     cls = FUSIONS.get(name)
     assert issubclass(cls, Fusion) and cls.name == name
     assert cls.__module__ == f"mowm.policy.fusion.{name}"
-    assert cls.needs() and set(cls.needs()) <= set(INPUTS)
+    f = _build(name, tiny_cfg())
+    assert f.needs() and set(f.needs()) <= set(INPUTS)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -123,6 +125,7 @@ def test_world_model_inputs_untouched(name: str, upstream_grad: bool,
     inputs = {k: frozen[k](src[k]) for k in frozen}
     inputs["frame"] = raw["frame"].requires_grad_(upstream_grad)
     inputs["scene_obs"] = raw["scene_obs"].requires_grad_(upstream_grad)
+    inputs["robot_obs"] = raw["robot_obs"].requires_grad_(upstream_grad)
     assert all(x.requires_grad == upstream_grad for x in inputs.values())
     before = {k: (x.detach().clone(), x._version) for k, x in inputs.items()}
     f = _build(name, cfg)
@@ -176,3 +179,32 @@ def test_adaptive_gate_depends_on_instruction(cfg: PolicyConfig) -> None:
 def test_none_needs_room_for_the_grid() -> None:
     with pytest.raises(ValueError, match="token grid"):
         build_fusion("none", tiny_cfg(frame_channels=(8, 8, 8, 8)), **DIMS)
+
+
+def test_state_scene_relative_reads_the_tcp(cfg: PolicyConfig) -> None:
+    """policy.scene_relative: the blocks' positions relative to the TCP are inputs, so the
+    tokens change with robot_obs; without it they do not (and robot_obs is not needed)."""
+    x = make_inputs()
+    moved = {**x, "robot_obs": x["robot_obs"] + 1.0}
+    plain = _build("state", tiny_cfg()).eval()
+    assert "robot_obs" not in plain.needs() and "text_pooled" not in plain.needs()
+    rel = _build("state", tiny_cfg(scene_relative=True)).eval()
+    assert "robot_obs" in rel.needs()
+    feats = rel._features(x["scene_obs"], x["robot_obs"])
+    assert feats.shape == (B, 24 + 9)
+    assert torch.allclose(feats[:, 24:27], x["scene_obs"][:, 6:9] - x["robot_obs"][:, :3])
+    with torch.no_grad():
+        assert not torch.allclose(rel(**_needed(rel, x)), rel(**_needed(rel, moved)))
+    with pytest.raises(ValueError, match="robot_obs"):
+        rel.fit_statistics(x["scene_obs"])
+
+
+def test_state_scene_text_reads_the_instruction(cfg: PolicyConfig) -> None:
+    """policy.scene_text: the scene tokens depend on the instruction."""
+    x = make_inputs()
+    f = _build("state", tiny_cfg(scene_text=True)).eval()
+    assert "text_pooled" in f.needs()
+    with torch.no_grad():
+        a = f(**_needed(f, x))
+        b = f(**_needed(f, {**x, "text_pooled": -x["text_pooled"]}))
+    assert not torch.allclose(a, b)

@@ -215,6 +215,8 @@ properties:
       text_noise: {type: number, minimum: 0}
       paraphrases: {type: boolean}
       angles: {type: string, enum: [raw, sincos]}
+      scene_relative: {type: boolean}
+      scene_text: {type: boolean}
       ffn_mult: {type: number, exclusiveMinimum: 0}
       dropout: {type: number, minimum: 0, maximum: 1}
       diffusion_steps_train: {type: integer, minimum: 1}

@@ -15,11 +15,13 @@ keyword arguments only,
 * ``frame`` [B, 3, H, W]: the current frame in [0, 1] (H = W = ``image_size``);
 * ``scene_obs`` [B, 24]: the simulator's privileged scene state (CALVIN's layout), read only by
   the ``state`` diagnostic;
+* ``robot_obs`` [B, 15]: the raw robot state (the head reads it in every variant; a fusion
+  reads it only for ``state`` with ``policy.scene_relative``);
 
 and returns Phi_final [B, T', N_s, D] (D = ``cfg.dim``): T' = T for the variants that read a
 world model, T' = 1 for ``none`` (the current frame is one time step). The class attributes
-``needs_pixel``, ``needs_latent``, ``needs_text``, ``needs_frame`` and ``needs_scene`` say which
-inputs a variant
+``needs_pixel``, ``needs_latent``, ``needs_text``, ``needs_frame``, ``needs_scene`` and
+``needs_robot`` (set per instance where an option changes them) say which inputs a variant
 reads; the others may be ``None``, so a planner or feature cache can skip the world models a
 variant does not use. Inputs are never modified in place, and the world models' parameters are
 not part of a fusion module (features come in as tensors).
@@ -48,8 +50,9 @@ from torch import nn
 from mowm.config import PolicyConfig
 from mowm.registry import Registry
 
-INPUTS = ("phi_pixel", "phi_latent", "text_pooled", "frame", "scene_obs")
+INPUTS = ("phi_pixel", "phi_latent", "text_pooled", "frame", "scene_obs", "robot_obs")
 SCENE_OBS_DIM = 24  # CALVIN's scene_obs
+ROBOT_OBS_DIM = 15  # CALVIN's robot_obs
 
 
 class Fusion(nn.Module):
@@ -57,11 +60,12 @@ class Fusion(nn.Module):
     its ``needs_*`` attributes name (see the module docstring for the shapes)."""
 
     name: ClassVar[str] = ""
-    needs_pixel: ClassVar[bool] = False
-    needs_latent: ClassVar[bool] = False
-    needs_text: ClassVar[bool] = False
-    needs_frame: ClassVar[bool] = False
-    needs_scene: ClassVar[bool] = False
+    needs_pixel: bool = False
+    needs_latent: bool = False
+    needs_text: bool = False
+    needs_frame: bool = False
+    needs_scene: bool = False
+    needs_robot: bool = False
 
     def __init__(self, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_text: int,
                  n_tokens: int, image_size: int) -> None:
@@ -70,20 +74,21 @@ class Fusion(nn.Module):
         self.c_low, self.c_latent, self.d_text = c_low, c_latent, d_text
         self.n_tokens, self.image_size = n_tokens, image_size
 
-    @classmethod
-    def needs(cls) -> tuple[str, ...]:
-        """The ``forward`` inputs this variant reads (a subset of :data:`INPUTS`)."""
-        flags = (cls.needs_pixel, cls.needs_latent, cls.needs_text, cls.needs_frame,
-                 cls.needs_scene)
+    def needs(self) -> tuple[str, ...]:
+        """The ``forward`` inputs this variant reads (a subset of :data:`INPUTS`; a variant
+        whose options change them sets the ``needs_*`` flags on the instance)."""
+        flags = (self.needs_pixel, self.needs_latent, self.needs_text, self.needs_frame,
+                 self.needs_scene, self.needs_robot)
         return tuple(k for k, f in zip(INPUTS, flags, strict=True) if f)
 
     def forward(self, *, phi_pixel: torch.Tensor | None = None,
                 phi_latent: torch.Tensor | None = None,
                 text_pooled: torch.Tensor | None = None,
                 frame: torch.Tensor | None = None,
-                scene_obs: torch.Tensor | None = None) -> torch.Tensor:
+                scene_obs: torch.Tensor | None = None,
+                robot_obs: torch.Tensor | None = None) -> torch.Tensor:
         given = {"phi_pixel": phi_pixel, "phi_latent": phi_latent, "text_pooled": text_pooled,
-                 "frame": frame, "scene_obs": scene_obs}
+                 "frame": frame, "scene_obs": scene_obs, "robot_obs": robot_obs}
         self._check(given)
         return self.fuse(**{k: given[k] for k in self.needs()})
 
@@ -91,14 +96,16 @@ class Fusion(nn.Module):
         """Phi_final from the inputs named by :meth:`needs` (checked by ``forward``)."""
         raise NotImplementedError
 
-    def fit_statistics(self, scene_obs: torch.Tensor | None) -> None:
+    def fit_statistics(self, scene_obs: torch.Tensor | None,
+                       robot_obs: torch.Tensor | None = None) -> None:
         """Normaliser statistics of the variant's own inputs from the training clips
-        (``scene_obs`` [N, 24] of their current frames); most variants have none."""
+        (``scene_obs`` [N, 24] and ``robot_obs`` [N, 15] of their current frames); most
+        variants have none."""
 
     def _check(self, given: dict[str, torch.Tensor | None]) -> None:
         want = {"phi_pixel": (4, self.c_low), "phi_latent": (4, self.c_latent),
                 "text_pooled": (2, self.d_text), "frame": (4, 3),
-                "scene_obs": (2, SCENE_OBS_DIM)}
+                "scene_obs": (2, SCENE_OBS_DIM), "robot_obs": (2, ROBOT_OBS_DIM)}
         batch: int | None = None
         steps: int | None = None
         for k in self.needs():
@@ -166,5 +173,5 @@ def _register_all() -> None:
 
 _register_all()
 
-__all__ = ["FUSIONS", "INPUTS", "SCENE_OBS_DIM", "Fusion", "build_fusion", "check_variants",
-           "projection", "token_grid"]
+__all__ = ["FUSIONS", "INPUTS", "ROBOT_OBS_DIM", "SCENE_OBS_DIM", "Fusion", "build_fusion",
+           "check_variants", "projection", "token_grid"]

@@ -5,7 +5,14 @@ picture: the scene's ``scene_obs`` [B, 24] (doors, drawer, switches, lights, the
 blocks' poses; with ``policy.angles: sincos`` their Euler angles as sines and cosines),
 standardised with the training clips' statistics, goes through an MLP to
 ``N_s`` tokens [B, 1, N_s, D]; the robot state and the instruction reach the head as for every
-variant. It bounds what the head, the data and the controller allow: if this row fails, the
+variant. Two options make the MLP's job easier (both off by default):
+
+* ``policy.scene_relative``: each block's position minus the TCP's (``robot_obs[:3]``), 9 more
+  inputs: the reach to a block is then a function of one input each, not the difference of two;
+* ``policy.scene_text``: the instruction's pooled embedding, projected to ``TEXT_IN`` dims, is
+  an input of the MLP too, so the tokens can carry the named block's pose (the colour binding)
+  instead of leaving the selection to the head's attention.
+ It bounds what the head, the data and the controller allow: if this row fails, the
 problem is data or control, not vision or the world models.
 """
 
@@ -19,6 +26,8 @@ from mowm.policy.fusion import FUSIONS, SCENE_OBS_DIM, Fusion
 from mowm.policy.normalize import SCENE_ANGLES, Normalizer, angle_features
 
 HIDDEN = 256
+TEXT_IN = 32  # scene_text: width of the instruction's projection
+BLOCK_POS = ((6, 7, 8), (12, 13, 14), (18, 19, 20))  # scene_obs: red, blue, pink block xyz
 
 
 @FUSIONS.register("state")
@@ -31,24 +40,44 @@ class StateFusion(Fusion):
                  n_tokens: int, image_size: int) -> None:
         super().__init__(cfg, c_low=c_low, c_latent=c_latent, d_text=d_text, n_tokens=n_tokens,
                          image_size=image_size)
+        self.needs_robot, self.needs_text = cfg.scene_relative, cfg.scene_text
         self.angles = SCENE_ANGLES if cfg.angles == "sincos" else ()
-        width = SCENE_OBS_DIM + len(self.angles)
+        width = SCENE_OBS_DIM + len(self.angles) + (9 if cfg.scene_relative else 0)
         self.scene_norm = Normalizer(width, "meanstd")
-        self.mlp = nn.Sequential(nn.Linear(width, HIDDEN), nn.SiLU(),
+        self.text_in = nn.Sequential(nn.LayerNorm(d_text), nn.Linear(d_text, TEXT_IN)) \
+            if cfg.scene_text else None
+        text = TEXT_IN if cfg.scene_text else 0
+        self.mlp = nn.Sequential(nn.Linear(width + text, HIDDEN), nn.SiLU(),
                                  nn.Linear(HIDDEN, n_tokens * cfg.dim))
         self.pos = nn.Parameter(torch.randn(n_tokens, cfg.dim) * 0.02)
 
-    def fit_statistics(self, scene_obs: torch.Tensor | None) -> None:
-        """The normaliser's statistics from the training clips' ``scene_obs`` [N, 24]."""
+    def fit_statistics(self, scene_obs: torch.Tensor | None,
+                       robot_obs: torch.Tensor | None = None) -> None:
+        """The normaliser's statistics from the training clips' ``scene_obs`` [N, 24] (and
+        ``robot_obs`` [N, 15] with ``scene_relative``)."""
         if scene_obs is None:
             raise ValueError("fusion 'state' needs the training clips' scene_obs statistics")
-        self.scene_norm.fit(self._features(scene_obs))
+        if self.cfg.scene_relative and robot_obs is None:
+            raise ValueError("fusion 'state' with scene_relative needs the training clips' "
+                             "robot_obs statistics")
+        self.scene_norm.fit(self._features(scene_obs, robot_obs))
 
-    def _features(self, scene_obs: torch.Tensor) -> torch.Tensor:
-        """With ``policy.angles: sincos`` the blocks' Euler angles as sines and cosines."""
-        return angle_features(scene_obs, self.angles) if self.angles else scene_obs
+    def _features(self, scene_obs: torch.Tensor,
+                  robot_obs: torch.Tensor | None) -> torch.Tensor:
+        """With ``policy.angles: sincos`` the blocks' Euler angles as sines and cosines; with
+        ``scene_relative`` the blocks' positions relative to the TCP appended."""
+        x = angle_features(scene_obs, self.angles) if self.angles else scene_obs
+        if self.cfg.scene_relative:
+            assert robot_obs is not None
+            rel = [scene_obs[:, list(d)] - robot_obs[:, :3] for d in BLOCK_POS]
+            x = torch.cat([x, *rel], dim=-1)
+        return x
 
     def fuse(self, **inputs: torch.Tensor) -> torch.Tensor:
-        """[B, 24] -> [B, 1, N_s, D]."""
-        x = self.mlp(self.scene_norm.normalize(self._features(inputs["scene_obs"])))
+        """[B, 24] (+ [B, 15], [B, D_text]) -> [B, 1, N_s, D]."""
+        x = self.scene_norm.normalize(self._features(inputs["scene_obs"],
+                                                     inputs.get("robot_obs")))
+        if self.text_in is not None:
+            x = torch.cat([x, self.text_in(inputs["text_pooled"]).to(x.dtype)], dim=-1)
+        x = self.mlp(x)
         return (x.view(x.shape[0], self.n_tokens, self.dim) + self.pos).unsqueeze(1)
