@@ -103,9 +103,10 @@ def test_needs_statistics_and_inputs() -> None:
         Policy(tiny_cfg(), "mystery", **DIMS, T=T, chunk=CHUNK)
 
 
-@pytest.mark.parametrize("name", ["concat", "none"])
-def test_save_load_round_trip(name: str, tmp_path: Path) -> None:
-    p = _policy(name).eval()
+@pytest.mark.parametrize("name, opts", [("concat", {}), ("none", {}),
+                                        ("state", {"scene_relative": True, "scene_text": True})])
+def test_save_load_round_trip(name: str, opts: dict[str, bool], tmp_path: Path) -> None:
+    p = _policy(name, tiny_cfg(**opts)).eval()
     batch = _batch(p)
     want = p.sample(batch, generator=torch.Generator().manual_seed(3))
     save_policy(p, tmp_path / name, extra={"latent_wm": "abc"})
@@ -116,8 +117,10 @@ def test_save_load_round_trip(name: str, tmp_path: Path) -> None:
     assert torch.equal(q.action_norm.scale, p.action_norm.scale) and bool(q.state_norm.fitted)
     assert torch.equal(q.sample(batch, generator=torch.Generator().manual_seed(3)), want)
     assert q.cfg.frame_channels == p.cfg.frame_channels
-    old = {k: v for k, v in cfg.items() if k != "prediction"}  # saved before the key existed
-    assert build_policy(old).cfg.prediction == "epsilon"
+    assert all(getattr(q.cfg, k) == v for k, v in opts.items())
+    old = {k: v for k, v in cfg.items() if k not in ("prediction", "scene_relative")}
+    assert build_policy(old).cfg.prediction == "epsilon"  # saved before the key existed
+    assert not build_policy(old).cfg.scene_relative
     with pytest.raises(FileNotFoundError, match="no policy"):
         load_policy(tmp_path / "absent")
 
