@@ -49,10 +49,12 @@ def prepare(run_dir: Path, d: Path, variant: str, steps: int, seed: int, extra: 
     return overlay
 
 
-def mowm(d: Path, *args: str) -> tuple[str, float]:
+def mowm(d: Path, *args: str, overlays: tuple[str, ...] = ()) -> tuple[str, float]:
+    """``mowm <args>`` in ``d`` with its params.yaml, overlay.yaml and ``overlays`` (in order,
+    the last wins); its stdout and seconds."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, "-m", "mowm.cli", *args, "--params", "params.yaml", "--params",
-           "overlay.yaml"]
+           "overlay.yaml", *(x for o in overlays for x in ("--params", o))]
     t0 = time.perf_counter()
     p = subprocess.run(cmd, cwd=d, env=env, capture_output=True, text=True)
     with (d / "log.txt").open("a") as f:

@@ -9,6 +9,8 @@ and data/features + models/ for the world-model variants), in ``<work>/<arm>/``.
 * ``starts``: experiments/diagnose_policy.py: training subtasks from their recorded start states
   with the training and the evaluation instruction (``--starts`` windows);
 * ``tasks``: ``mowm eval-tasks`` (the default params: every task, seen scenes in turn);
+* ``tasks_train``: the same starts with each task's first training phrase
+  (``eval_tasks.phrase: train``): task success without language generalisation;
 * ``chains``: ``mowm rollout-policy --split seen`` (seen chains, ``--seeds`` x ``--chains``).
 
 One JSON row per arm goes to ``--out``; ``--summary`` prints the table. Arms are named in
@@ -69,9 +71,9 @@ ARMS: dict[str, str] = {
 FIT_CLIPS = 256
 
 
-def mowm(d: Path, *args: str) -> float:
+def mowm(d: Path, *args: str, overlays: tuple[str, ...] = ()) -> float:
     """A stage command in ``d`` (experiments/policy_curve.py's runner); its seconds."""
-    return run_stage(d, *args)[1]
+    return run_stage(d, *args, overlays=overlays)[1]
 
 
 def prepare(run_dir: Path, d: Path, arm: str, seed: int, seeds: int, chains: int,
@@ -158,6 +160,14 @@ def run_arm(args: argparse.Namespace, arm: str, seed: int) -> dict[str, Any]:
                                     str(out), "--no-progress"), 1)
         t = json.loads((out / "results.json").read_text())
         row["task_success"], row["task_starts"] = t["task_success"], t["starts"]
+    if "tasks_train" in args.measure:  # the same starts with the tasks' training phrases
+        (d / "phrase_train.yaml").write_text("eval_tasks: {phrase: train}\n")
+        out = d / "tasks_train"
+        row["tasks_train_s"] = round(mowm(d, "eval-tasks", "--variant", args.variant, "--out",
+                                          str(out), "--no-progress",
+                                          overlays=("phrase_train.yaml",)), 1)
+        t = json.loads((out / "results.json").read_text())
+        row["task_success_train_phrase"] = t["task_success"]
     if "chains" in args.measure:
         out = d / "seen"
         row["chains_s"] = round(mowm(d, "rollout-policy", "--variant", args.variant, "--split",
@@ -174,7 +184,7 @@ def _f3(x: float | None) -> str:
 def summary(path: Path) -> str:
     rows = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
     out = ["| variant | arm | data | train R^2 | val R^2 | starts (train / eval instr.) | "
-           "task success | seen sr1 / avg len (chains) | train s |",
+           "task success (train phrase) | seen sr1 / avg len (chains) | train s |",
            "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         st = r.get("starts")
@@ -185,7 +195,9 @@ def summary(path: Path) -> str:
             f"{_f3(r.get('fit', {}).get('validation', {}).get('r2'))} | "
             + (f"{st['policy/train']:.2f} / {st['policy/eval']:.2f}" if st else "-") + " | "
             + (f"{r['task_success']:.3f} ({r['task_starts']})" if "task_success" in r
-               else "-") + " | "
+               else "-")
+            + (f" ({r['task_success_train_phrase']:.3f})" if "task_success_train_phrase" in r
+               else "") + " | "
             + (f"{seen['sr1']:.2f} / {seen['avg_len']:.2f} ({seen['num_sequences']})"
                if seen else "-") + f" | {r['train_s']:.0f} |")
     return "\n".join(out)

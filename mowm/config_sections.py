@@ -119,9 +119,14 @@ class EvalTasksConfig:
     starts: int = 1  # per task (start k of task i on scenes[(i * starts + k) % len(scenes)])
     ep_len: int = 270
     workers: int = 2
+    phrase: str = "eval"  # eval: the held-out evaluation phrase | train: the task's first
+    # training phrase (a diagnostic that takes language generalisation out)
 
     def __post_init__(self) -> None:
         from mowm.sim.tasks import TASK_NAMES
+
+        if self.phrase not in ("eval", "train"):
+            raise ParamsError(f"eval_tasks.phrase: {self.phrase!r} is not eval|train")
 
         unknown = sorted(set(self.tasks or ()) - set(TASK_NAMES))
         if unknown:

@@ -8,9 +8,10 @@ the fewest set-up tasks (:func:`mowm.sim.report.setup_chain`), placed physically
 generator (``default_rng([base.seed, scene, task, k])``, so no training episode started there and
 the start does not depend on the worker), the set-up tasks run by the scripted expert (a start
 whose set-up fails is redrawn, at most ``MAX_SETUP_TRIES`` times), then the policy gets the
-task's evaluation instruction for up to ``eval_tasks.ep_len`` steps, judged by the oracle
-(CALVIN's subtask rollout, :func:`mowm.eval.worker.rollout`). It is the finest signal of what a
-policy learned: a chain stops at its first failure, a task start does not.
+task's evaluation instruction (``eval_tasks.phrase: train``: its first training phrase, a
+diagnostic without language generalisation) for up to ``eval_tasks.ep_len`` steps, judged by
+the oracle (CALVIN's subtask rollout, :func:`mowm.eval.worker.rollout`). It is the finest
+signal of what a policy learned: a chain stops at its first failure, a task start does not.
 
 Every finished start is appended to ``<out>/results.jsonl`` (resumable, as ``mowm eval``);
 ``<out>/results.json`` holds the success rate per task (pooled over the scenes), per scene and
@@ -33,6 +34,7 @@ from tqdm import tqdm
 
 from mowm.config import Params
 from mowm.eval.results import ResultsLog, atomic_write_json
+from mowm.sim.language import EVAL_ANNOTATIONS, TRAIN_ANNOTATIONS
 from mowm.sim.tasks import TASK_NAMES
 
 MAX_SETUP_TRIES = 5
@@ -112,8 +114,11 @@ class TaskRunner:
                     "tasks": [task], "successes": [], "completed": 0, "steps": [],
                     "setup_failed": True, "seconds": round(time.perf_counter() - t0, 3)}
         obs = self.env.get_obs()
-        ok, n, _ = rollout(self.env, self.policy, task, obs, self.ep_len, oracle)
-        return {"index": index, "scene": scene, "task": task, "start": k,
+        phrase = TRAIN_ANNOTATIONS[task][0] if self.params.eval_tasks.phrase == "train" \
+            else EVAL_ANNOTATIONS[task]
+        ok, n, _ = rollout(self.env, self.policy, task, obs, self.ep_len, oracle,
+                           instruction=phrase)
+        return {"index": index, "scene": scene, "task": task, "start": k, "phrase": phrase,
                 "initial_state": dict(state), "setup": list(chain), "setup_tries": attempt + 1,
                 "tasks": [task], "successes": [ok], "completed": int(ok), "steps": [n],
                 "seconds": round(time.perf_counter() - t0, 3)}
@@ -196,7 +201,8 @@ def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
     code = sources_digest(["sim/*.py", "eval/*.py", *([policy_file] if policy_file else [])])
     header = {"policy": policy, "scene": ",".join(cfg.scenes),
               "sequences": f"{','.join(cfg.tasks or ('all',))} x {cfg.starts} starts, "
-                           f"seed {params.base.seed}",
+                           f"seed {params.base.seed}"
+                           + (", training phrases" if cfg.phrase == "train" else ""),
               "ep_len": cfg.ep_len, "chain_length": 1, "code": code}
     identity = factory_identity(factory, params)
     if identity is not None:
@@ -217,7 +223,7 @@ def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
         records = [log.chains[i] for i in sorted(log.chains)]
     summary = summarize_tasks(records)
     summary.update(policy=policy, scenes=list(cfg.scenes), starts_per_task=cfg.starts,
-                   ep_len=cfg.ep_len, seed=params.base.seed,
+                   ep_len=cfg.ep_len, seed=params.base.seed, phrase=cfg.phrase,
                    elapsed_s=round(time.perf_counter() - t0, 2))
     atomic_write_json(out / "results.json", summary)
     return summary

@@ -54,9 +54,11 @@ def video_path(video_dir: str | Path, index: int) -> Path:
 
 
 def rollout(env: PlayTableEnv, policy: Policy, task: str, obs: dict, ep_len: int, oracle: Tasks,
-            video: ChainVideo | None = None, label: str = "") -> tuple[bool, int, dict]:
-    """CALVIN's subtask rollout: ``(success, steps taken, last obs)``."""
-    instruction = EVAL_ANNOTATIONS[task]
+            video: ChainVideo | None = None, label: str = "",
+            instruction: str | None = None) -> tuple[bool, int, dict]:
+    """CALVIN's subtask rollout: ``(success, steps taken, last obs)``; the policy gets the
+    task's evaluation phrase unless ``instruction`` names another."""
+    instruction = instruction or EVAL_ANNOTATIONS[task]
     policy.reset()
     start_info = env.get_info()
     for step in range(1, ep_len + 1):

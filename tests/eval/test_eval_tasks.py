@@ -58,6 +58,24 @@ def test_summary_pools_scenes_per_task_and_skips_failed_setups() -> None:
     assert s["per_scene"]["B"] == {"starts": 1, "successes": 0, "rate": 0.0}
 
 
+def test_training_phrase_diagnostic(tmp_path: Path) -> None:
+    """eval_tasks.phrase: train gives the policy the task's first training phrase, recorded per
+    start; its results never mix with the evaluation phrase's."""
+    from mowm.sim.language import EVAL_ANNOTATIONS, TRAIN_ANNOTATIONS
+
+    out = tmp_path / "tasks"
+    s = evaluate_tasks(_params(tasks=("open_drawer",), phrase="train"), "expert", out,
+                       progress=False)
+    assert s["phrase"] == "train" and s["task_success"] == 1.0
+    rec = [r for r in read_jsonl(out / "results.jsonl")[0] if r["kind"] == "chain"][0]
+    assert rec["phrase"] == TRAIN_ANNOTATIONS["open_drawer"][0]
+    assert rec["phrase"] != EVAL_ANNOTATIONS["open_drawer"]
+    with pytest.raises(ResultsMismatch):
+        evaluate_tasks(_params(tasks=("open_drawer",)), "expert", out, progress=False)
+    with pytest.raises(ParamsError, match="eval_tasks.phrase"):
+        _params(phrase="both")
+
+
 def test_unknown_task_is_one_clear_error() -> None:
     with pytest.raises(ParamsError, match="eval_tasks.tasks: unknown task"):
         _params(tasks=("fly_away",))

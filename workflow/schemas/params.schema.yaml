@@ -62,6 +62,7 @@ properties:
       starts: {type: integer, minimum: 1}
       ep_len: {type: integer, minimum: 1}
       workers: {type: integer, minimum: 1}
+      phrase: {type: string, enum: [eval, train]}
   sim_report:
     type: object
     additionalProperties: false
