@@ -30,10 +30,12 @@ class BaseConfig:
     # depend on the thread count at rounding level, and a rollout can amplify that, so the
     # count is a param (the same numbers under Snakemake, DVC and any --cores) and not what the
     # engine happens to give; None: leave torch's default (OMP_NUM_THREADS or the core count).
-    threads: int | None = None
+    threads: int | None = 2
     # numeric precision of every training step and inference pass (fp32 | bf16 autocast with
-    # fp32 master weights, :mod:`mowm.train.precision`); a stage's own ``precision`` overrides
-    precision: str = "fp32"
+    # fp32 master weights, :mod:`mowm.train.precision`); a stage's own ``precision`` overrides.
+    # bf16: not worse for any stage at equal steps and faster for each
+    # (experiments/results/precision_ab.md)
+    precision: str = "bf16"
 
     def __post_init__(self) -> None:
         if self.threads is not None and self.threads < 1:
@@ -62,11 +64,13 @@ class DataConfig:
     root: str = "data/calvin_sim"
     train_scenes: tuple[str, ...] = ("A", "B", "C")
     val_scenes: tuple[str, ...] = ("D",)
-    episodes_per_scene: int = 4
+    episodes_per_scene: int = 20  # ~28 demonstrated subtasks per task over A, B, C
     tasks_per_episode: int = 16
     val_episodes_per_scene: int = 2
     workers: int = 2
-    ann_window: int = 64
+    # max frames of a language-annotated window: 360 (the expert's step limit) keeps whole
+    # subtasks; CALVIN's 64 kept 56 % of the frames (policy_recipe.md)
+    ann_window: int = 360
     action_noise: float = 0.0  # DART: noise std on the executed arm actions (labels clean)
 
     def __post_init__(self) -> None:
@@ -99,7 +103,7 @@ class RolloutConfig:
     """
 
     seeds: tuple[int, ...] = (0, 1, 2)
-    num_sequences: int = 16  # chains per seed
+    num_sequences: int = 8  # chains per seed
     ep_len: int = 270  # max steps per subtask (CALVIN's 360 is ``eval.ep_len``)
     videos: int = 2  # mp4s of the first chains of the first seed
     seen_scenes: tuple[str, ...] = ("A", "B", "C")  # `--split seen`: the training scenes
@@ -181,20 +185,25 @@ class TrackingConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class TrainSection:
-    """Optimisation keys every training stage shares (see :class:`mowm.train.TrainConfig`)."""
+    """Optimisation keys every training stage shares (see :class:`mowm.train.TrainConfig`).
 
-    steps: int = 100
-    batch_size: int = 16
-    lr: float = 1e-4
-    final_lr: float = 0.0
-    warmup: int = 0
-    weight_decay: float = 0.05
-    final_weight_decay: float | None = None
+    The keys without a default here are the ones each stage sets to its own value: every
+    subclass declares them again with its default (params.yaml's default profile), so a
+    section built with no arguments is that profile's section.
+    """
+
+    steps: int
+    batch_size: int
+    lr: float
+    final_lr: float
+    warmup: int
+    weight_decay: float
+    final_weight_decay: float | None = None  # None: weight_decay throughout
     grad_clip: float = 1.0
-    checkpoint_every: int = 100
+    checkpoint_every: int
     log_every: int = 10
     num_workers: int = 0
-    out: str = "models"  # the stage's model goes to <out>/<base.profile>/
+    out: str  # the stage's model goes to <out>/<base.profile>/
     precision: str | None = None  # fp32 | bf16 | None: base.precision
 
     def __post_init__(self) -> None:
@@ -245,6 +254,14 @@ class PretrainEncoderConfig(TrainSection):
     target encoder on all of them, the predictor regressing masked targets with L1."""
 
     out: str = "models/pretrain_encoder"
+    steps: int = 300
+    batch_size: int = 32
+    lr: float = 1.5e-4
+    final_lr: float = 1e-5
+    warmup: int = 30
+    weight_decay: float = 0.04
+    final_weight_decay: float | None = 0.04
+    checkpoint_every: int = 100
     mask_ratio: float = 0.6  # fraction of tokens the context encoder does not see
     mask_blocks: int = 2  # masked regions are the union of this many random rectangles
     ema_start: float = 0.996
@@ -286,11 +303,21 @@ class LatentWMConfig(TrainSection):
     """The latent world model F (eq. 2): attention + SwiGLU blocks, block-causal over frames."""
 
     out: str = "models/latent_wm"
+    steps: int = 300
+    batch_size: int = 32
+    lr: float = 5e-4
+    final_lr: float = 1e-5
+    warmup: int = 50
+    # paper 4.1: weight decay 0.04 (ViT-g scale); the default profile uses 0.1, which
+    # regularises the small F here
+    weight_decay: float = 0.1
+    final_weight_decay: float | None = 0.1
+    checkpoint_every: int = 100
     width: int = 192
     depth: int = 4
     heads: int = 4
     ffn_mult: float = 2.67  # SwiGLU hidden = ffn_mult * width
-    dropout: float = 0.0
+    dropout: float = 0.1  # with 0.0 (and decay 0.04, 600 steps) F lost to copy-last on D
     eval_every: int = 100
     eval_clips: int = 256  # validation clips of the val / rollout metrics
 
@@ -301,9 +328,15 @@ class LatentDecoderConfig(TrainSection):
     and an output conv, trained with MSE from frozen tokens to the frame."""
 
     out: str = "models/latent_decoder"
+    steps: int = 600
+    batch_size: int = 32
+    lr: float = 1e-3
+    final_lr: float = 1e-5
+    warmup: int = 20
+    weight_decay: float = 0.0
+    checkpoint_every: int = 200
     channels: tuple[int, ...] = (128, 64, 32, 16)  # one upsampling module (x2) per entry
     strip_clips: int = 4  # clips of scene D in the PNG strip
-
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -313,10 +346,20 @@ class PolicyConfig(TrainSection):
     of ``variants``, trained on frozen world-model features."""
 
     out: str = "models/policy"  # <out>/<base.profile>/<variant>/
-    lr: float = 1e-4  # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05
+    steps: int = 1500
+    # with lr 1e-3: the `state` policy fits its training clips with R^2 0.72 after 3,000
+    # steps, where batch 32 / lr 3e-4 reached 0.19 (experiments/results/policy_recipe.md)
+    batch_size: int = 256
+    # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05; the default profile uses lr 1e-3
+    # for its short schedule (R^2 0.72 vs 0.57 at 3e-4, batch 256)
+    lr: float = 1e-3
+    final_lr: float = 0.0
+    warmup: int = 100
     weight_decay: float = 0.05
+    checkpoint_every: int = 500
+    # the fusion names; `state`: the privileged-state diagnostic (no images)
     variants: tuple[str, ...] = ("concat", "cross_attn", "pixel_only", "latent_only", "none",
-                                 "adaptive")
+                                 "adaptive", "state")
     dim: int = 128  # D: the shared embedding width of eq. 4
     fusion_heads: int = 4  # cross_attn
     frame_channels: tuple[int, ...] = (32, 64)  # `none`: the current-frame CNN (stride 2 each)
@@ -330,12 +373,15 @@ class PolicyConfig(TrainSection):
     diffusion_steps_train: int = 100  # DDPMScheduler (training, eq. 7)
     diffusion_steps_sample: int = 10  # inference steps of the sampler
     sampler: str = "ddim"  # ddim | ddpm (both diffusers schedulers)
-    prediction: str = "epsilon"  # eps_theta's target: epsilon (eq. 7) | sample (the chunk a_0)
+    # eps_theta's target: epsilon (eq. 7, the paper) | sample (the chunk a_0). The default
+    # profile uses sample: on its budget it learns the conditioning ~2x faster (val action
+    # MSE 0.055 vs 0.081 after 1200 steps, the `none` variant)
+    prediction: str = "sample"
     beta_schedule: str = "squaredcos_cap_v2"
     execute_steps: int = 8  # actions of each sampled chunk executed at rollout
-    eval_every: int = 200  # validation action error every this many steps (0: at the end only)
+    eval_every: int = 500  # validation action error every this many steps (0: at the end only)
     eval_clips: int = 64  # validation clips (scene D) of that error
-    threads: int | None = None  # torch threads of train-policy (None: base.threads); 1 lets
+    threads: int | None = 1  # torch threads of train-policy (None: base.threads); 1 lets
     # Snakemake train two variants at once on 2 cores
     ema: float = 0.0  # decay of the EMA weights evaluated and saved (mowm.train.ema); 0: none
     text_noise: float = 0.0  # training only: Gaussian noise of this norm on the pooled text
@@ -380,12 +426,20 @@ class PixelWMConfig(TrainSection):
     1/``latent_factor``); else a local SVD img2vid dir (UNet + ``vae``), the UNet fine-tuned."""
 
     out: str = "models/pixel_wm"
+    steps: int = 400
+    batch_size: int = 8  # clips of T+1 frames
+    lr: float = 1e-3
+    final_lr: float = 1e-5
+    warmup: int = 20
+    weight_decay: float = 0.0
+    checkpoint_every: int = 100
     pretrained: str | None = None
     latent: str = "s2d"  # s2d | pixel | vae (vae = SVD's autoencoder, needs pretrained)
     latent_factor: int = 4
-    scaling_factor: float = 3.4  # s2d / pixel latents times this: about unit std (SVD's VAE has
-    # its own, 0.18215); the default's frames in [-1, 1] have std 0.29
-    residual: bool = False  # futures as latent(x_t) - latent(x_0): the zero latent copies x_0
+    scaling_factor: float = 6.0  # s2d / pixel latents times this: about unit std (SVD's VAE has
+    # its own, 0.18215); the default's residuals x_t - x_0 in [-1, 1] have std 0.16 (absolute
+    # frames 0.29: use 3.4 with residual false)
+    residual: bool = True  # futures as latent(x_t) - latent(x_0): the zero latent copies x_0
     block_out_channels: tuple[int, ...] = (32, 64, 128)
     attention: tuple[bool, ...] = (False, True, True)  # cross-attention at this UNet level
     num_attention_heads: tuple[int, ...] = (1, 2, 4)
@@ -395,7 +449,10 @@ class PixelWMConfig(TrainSection):
     fps: int = 7  # added_time_ids = (fps - 1, motion_bucket_id, noise_aug_strength), as SVD
     motion_bucket_id: int = 127
     noise_aug_strength: float = 0.02  # conditioning-frame noise at inference (SVD default)
-    p_mean: float = 0.7  # training sigma ~ logN(p_mean, p_std^2)
+    # training sigma ~ logN(p_mean, p_std^2); SVD fine-tuning: 0.7. The default profile uses
+    # 3.0: it trains the high-noise single pass of features() (one-step gain, scene D, 300
+    # steps at scaling 3.4: 5% at 0.7, 11% at 2.0, 14% at 3.0)
+    p_mean: float = 3.0
     p_std: float = 1.6
     cond_aug_mean: float = -3.0  # training conditioning noise ~ logN(mean, std^2)
     cond_aug_std: float = 0.5

@@ -9,9 +9,10 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from mowm.cli import main
-from mowm.config import ROOT, Params, ParamsError, as_dict, load_params
+from mowm.config import ROOT, SCHEMA, Params, ParamsError, as_dict, load_params
 
 PARAMS = ROOT / "params.yaml"
 SMOKE = ROOT / "workflow" / "params" / "smoke.yaml"
@@ -31,6 +32,52 @@ def test_default_params() -> None:
     assert p.data.episodes_per_scene == 20
     with pytest.raises(dataclasses.FrozenInstanceError):
         p.sim.image_size = 128  # type: ignore[misc]
+
+
+def _sections() -> dict[str, type]:
+    """Params' sections: name -> dataclass."""
+    params = Params()
+    return {f.name: type(getattr(params, f.name)) for f in dataclasses.fields(Params)}
+
+
+def test_dataclass_defaults_are_params_yaml() -> None:
+    """A section built with no arguments is params.yaml's (the default profile's) section: every
+    key of params.yaml and every dataclass field, so the two never say different things."""
+    raw = yaml.safe_load(PARAMS.read_text())
+    loaded, sections = load_params(PARAMS), _sections()
+    assert sorted(raw) == sorted(sections), "params.yaml's sections are Params' fields"
+    bad = []
+    for name, cls in sections.items():
+        default, want = cls(), getattr(loaded, name)
+        names = {f.name for f in dataclasses.fields(cls)}
+        bad += [f"{name}.{k}: in params.yaml, not a field of {cls.__name__}"
+                for k in sorted(set(raw[name]) - names)]
+        for f in dataclasses.fields(cls):
+            d, v = getattr(default, f.name), getattr(want, f.name)
+            if d != v or type(d) is not type(v) and not {type(d), type(v)} <= {int, float}:
+                bad.append(f"{name}.{f.name}: {cls.__name__} default {d!r}, params.yaml {v!r}")
+    assert not bad, "dataclass defaults disagree with params.yaml:\n" + "\n".join(bad)
+    assert Params() == loaded
+
+
+def test_schema_declares_exactly_the_dataclass_fields() -> None:
+    """workflow/schemas/params.schema.yaml names every section and every field of its dataclass,
+    and nothing else (unknown keys stay errors)."""
+    schema = yaml.safe_load(SCHEMA.read_text())
+    sections = _sections()
+    assert schema["additionalProperties"] is False
+    assert sorted(schema["properties"]) == sorted(sections)
+    bad = []
+    for name, cls in sections.items():
+        sec = schema["properties"][name]
+        declared, fields = set(sec.get("properties", {})), {f.name for f in dataclasses.fields(cls)}
+        bad += [f"{name}.{k}: a field of {cls.__name__}, missing from the schema"
+                for k in sorted(fields - declared)]
+        bad += [f"{name}.{k}: in the schema, not a field of {cls.__name__}"
+                for k in sorted(declared - fields)]
+        if sec.get("additionalProperties") is not False:
+            bad.append(f"{name}: the schema must set additionalProperties: false")
+    assert not bad, "schema and dataclasses disagree:\n" + "\n".join(bad)
 
 
 def test_smoke_overlay_merges() -> None:

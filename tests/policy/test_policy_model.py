@@ -11,7 +11,14 @@ import torch
 from torch import nn
 
 from mowm.config import ROOT, ParamsError, PolicyConfig, load_params
-from mowm.policy import CONFIG_FILE, Policy, build_policy, load_policy, save_policy
+from mowm.policy import (
+    ARCH_DEFAULTS,
+    CONFIG_FILE,
+    Policy,
+    build_policy,
+    load_policy,
+    save_policy,
+)
 from mowm.policy.fusion import FUSIONS
 from mowm.policy.normalize import GRIPPER_DIM
 from tests.policy.policy_helpers import (
@@ -186,7 +193,8 @@ def test_policy_params_sections() -> None:
     assert d.variants == ("concat", "cross_attn", "pixel_only", "latent_only", "none",
                           "adaptive", "state")
     assert (d.lr, d.weight_decay, d.out) == (1e-3, 0.05, "models/policy")
-    assert d.prediction == "sample" and PolicyConfig().prediction == "epsilon"  # eq. 7
+    assert d.prediction == "sample" and PolicyConfig() == d  # the dataclass is the profile
+    assert ARCH_DEFAULTS["prediction"] == "epsilon"  # eq. 7: models saved before the key
     assert d.diffusion_steps_sample <= d.diffusion_steps_train and d.sampler == "ddim"
     assert s.variants == d.variants and s.dim < d.dim and s.steps < d.steps
     assert isinstance(s.frame_channels, tuple)

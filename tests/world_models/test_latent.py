@@ -17,7 +17,7 @@ N_S, D, DT, T, N_C = 4, 16, 12, 3, 5
 
 def model(seed: int = 0, random_head: bool = True, **kw) -> LatentWorldModel:
     torch.manual_seed(seed)
-    cfg = LatentWMConfig(**{"width": 32, "depth": 2, "heads": 4, **kw})
+    cfg = LatentWMConfig(**{"width": 32, "depth": 2, "heads": 4, "dropout": 0.0, **kw})
     m = LatentWorldModel(cfg, N_S, D, DT, T, N_C)
     if random_head:  # the zero-initialised head would hide every dependence
         torch.nn.init.normal_(m.head.weight, std=0.2)

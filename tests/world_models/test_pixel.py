@@ -24,9 +24,11 @@ from mowm.world_models.pixel import (
 )
 
 T, SIZE, GRID, TEXT_DIM, N_C = 2, 16, 2, 12, 5
+# absolute latents (the default profile's are residual, scaled by 6.0 and p_mean 3.0)
 TINY = PixelWMConfig(latent_factor=2, block_out_channels=(32, 32), attention=(False, True),
                      num_attention_heads=(1, 1), cross_attention_dim=16,
-                     addition_time_embed_dim=8, feature_blocks=(0, 1), sample_steps=3)
+                     addition_time_embed_dim=8, feature_blocks=(0, 1), sample_steps=3,
+                     residual=False, scaling_factor=3.4, p_mean=0.7)
 
 
 def tiny(cfg: PixelWMConfig = TINY) -> PixelWorldModel:
