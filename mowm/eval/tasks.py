@@ -8,8 +8,8 @@ the fewest set-up tasks (:func:`mowm.sim.report.setup_chain`), placed physically
 generator (``default_rng([base.seed, scene, task, k])``, so no training episode started there and
 the start does not depend on the worker), the set-up tasks run by the scripted expert (a start
 whose set-up fails is redrawn, at most ``MAX_SETUP_TRIES`` times), then the policy gets the
-task's evaluation instruction (``eval_tasks.phrase: train``: its first training phrase, a
-diagnostic without language generalisation) for up to ``eval_tasks.ep_len`` steps, judged by
+task's evaluation instruction (``eval_tasks.phrase: train``: a training phrase of the task,
+a diagnostic without language generalisation) for up to ``eval_tasks.ep_len`` steps, judged by
 the oracle (CALVIN's subtask rollout, :func:`mowm.eval.worker.rollout`). It is the finest
 signal of what a policy learned: a chain stops at its first failure, a task start does not.
 
@@ -66,6 +66,7 @@ class TaskRunner:
         self.env: Any = None
         self.policy: Any = None
         self._pools: dict[tuple[str, str], list] = {}
+        self._cached: set[str] | None = None  # instructions of the text cache
 
     def _open(self, scene: str) -> None:
         from mowm.eval.policy import POLICIES, factory_needs_images
@@ -89,6 +90,22 @@ class TaskRunner:
             shortest = min(len(c) for _, c in chains if c is not None)
             self._pools[key] = [(s, c) for s, c in chains if c is not None and len(c) == shortest]
         return self._pools[key]
+
+    def _phrase(self, task: str) -> str:
+        """The task's evaluation phrase, or with ``eval_tasks.phrase: train`` its first
+        training phrase that the text cache holds (the training data's; the first of all
+        without a text cache, e.g. for the expert)."""
+        if self.params.eval_tasks.phrase != "train":
+            return EVAL_ANNOTATIONS[task]
+        if self._cached is None:
+            from mowm.encoders.text import load_text_embeddings
+            from mowm.paths import text_file
+
+            f = text_file(self.params)
+            self._cached = set(load_text_embeddings(f).sentences) if Path(f).is_file() \
+                else set()
+        return next((s for s in TRAIN_ANNOTATIONS[task] if s in self._cached),
+                    TRAIN_ANNOTATIONS[task][0])
 
     def run(self, index: int, scene: str, task: str, k: int) -> dict[str, Any]:
         """One start of ``task`` on ``scene``; the record for ``results.jsonl``."""
@@ -114,8 +131,7 @@ class TaskRunner:
                     "tasks": [task], "successes": [], "completed": 0, "steps": [],
                     "setup_failed": True, "seconds": round(time.perf_counter() - t0, 3)}
         obs = self.env.get_obs()
-        phrase = TRAIN_ANNOTATIONS[task][0] if self.params.eval_tasks.phrase == "train" \
-            else EVAL_ANNOTATIONS[task]
+        phrase = self._phrase(task)
         ok, n, _ = rollout(self.env, self.policy, task, obs, self.ep_len, oracle,
                            instruction=phrase)
         return {"index": index, "scene": scene, "task": task, "start": k, "phrase": phrase,

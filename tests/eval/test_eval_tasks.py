@@ -68,7 +68,7 @@ def test_training_phrase_diagnostic(tmp_path: Path) -> None:
                        progress=False)
     assert s["phrase"] == "train" and s["task_success"] == 1.0
     rec = [r for r in read_jsonl(out / "results.jsonl")[0] if r["kind"] == "chain"][0]
-    assert rec["phrase"] == TRAIN_ANNOTATIONS["open_drawer"][0]
+    assert rec["phrase"] in TRAIN_ANNOTATIONS["open_drawer"]
     assert rec["phrase"] != EVAL_ANNOTATIONS["open_drawer"]
     with pytest.raises(ResultsMismatch):
         evaluate_tasks(_params(tasks=("open_drawer",)), "expert", out, progress=False)
