@@ -10,8 +10,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from collections.abc import Callable
 
-from mowm.config import ParamsError, load_params
+from mowm.config import Params, ParamsError, load_params
 
 COMMAND_MODULES = (
     "mowm.data.generate",
@@ -55,6 +56,18 @@ def add_params_arg(p: argparse.ArgumentParser) -> None:
     """The ``--params`` option every subcommand takes (repeatable, merged left to right)."""
     p.add_argument("--params", action="append", default=None, metavar="YAML",
                    help="params.yaml, then overlays (default: params.yaml)")
+
+
+def add_stage_parser(subparsers: argparse._SubParsersAction, name: str, help: str,
+                     func: Callable[[argparse.Namespace, Params], int]
+                     ) -> argparse.ArgumentParser:
+    """Subcommand ``name`` of a stage: ``--params`` (:func:`add_params_arg`), ``--no-progress``
+    and ``func(args, params)`` as what it runs; returns the parser for further options."""
+    p = subparsers.add_parser(name, help=help)
+    add_params_arg(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=func)
+    return p
 
 
 def pin_threads(threads: int | None) -> None:

@@ -15,12 +15,10 @@ Frames are written uncompressed (``np.savez``): for 64x64 images that is about
 
 from __future__ import annotations
 
-import contextlib
 import os
-import shutil
 import zipfile
 import zlib
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from functools import cached_property
 from pathlib import Path
 from types import MappingProxyType
@@ -29,6 +27,7 @@ from typing import Any, Self
 import numpy as np
 
 from mowm.data.safe_npy import DatasetError, load_npy, load_pickled_dict
+from mowm.io import atomic_dir
 
 __all__ = ["DatasetError", "load_npy", "load_pickled_dict", "CalvinSplit", "CalvinWriter",
            "open_split", "is_complete", "atomic_dir", "check_frame", "frame_name"]
@@ -334,49 +333,3 @@ class CalvinWriter:
         self.committed = True
 
 
-@contextlib.contextmanager
-def atomic_dir(final_path: str | os.PathLike[str], *, overwrite: bool = False) -> Iterator[Path]:
-    """Yield a temp dir next to ``final_path``; rename it into place on clean exit.
-
-    Refuses (:class:`DatasetError`) when ``final_path`` exists and is not an
-    empty directory, unless ``overwrite``; on an exception the temp dir is
-    removed and ``final_path`` is left untouched.
-    """
-    final = Path(final_path)
-
-    def check() -> bool:
-        if not os.path.lexists(final):
-            return False
-        if not final.is_dir():
-            raise DatasetError(final, "exists and is not a directory")
-        nonempty = any(final.iterdir())
-        if nonempty and not overwrite:
-            raise DatasetError(final, "already exists and is not empty (overwrite=False)")
-        return nonempty
-
-    check()
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.parent / f".{final.name}.tmp-{os.getpid()}"
-    if os.path.lexists(tmp):  # stale leftover of a killed run with our pid
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    try:
-        yield tmp
-        if not check():
-            if final.is_dir():
-                final.rmdir()
-            os.rename(tmp, final)
-        else:
-            old = final.parent / f".{final.name}.old-{os.getpid()}"
-            if os.path.lexists(old):
-                shutil.rmtree(old)
-            os.rename(final, old)
-            try:
-                os.rename(tmp, final)
-            except BaseException:
-                os.rename(old, final)
-                raise
-            shutil.rmtree(old)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise

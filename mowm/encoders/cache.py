@@ -105,9 +105,9 @@ def write_split(out: Path, frames: np.ndarray, encode: Any, *, grid: int, encode
 
 def cache_tokens(params: Params, *, progress: bool = True) -> dict[str, Any]:
     """Encode both clip splits with the frozen encoder into the token root (atomically)."""
-    from mowm.data.calvin import atomic_dir
     from mowm.data.clips import ClipDataset
     from mowm.encoders.vjepa import encode_frames, encoder_hash, load_encoder, native_grid
+    from mowm.io import atomic_dir
     from mowm.paths import SPLITS, clips_split, encoder_dir, tokens_root
     from mowm.train.precision import precision, stage_precision
 
@@ -141,12 +141,9 @@ def cache_tokens(params: Params, *, progress: bool = True) -> dict[str, Any]:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``cache-tokens`` subcommand."""
-    from mowm.cli import add_params_arg
+    from mowm.cli import add_stage_parser
 
-    p = subparsers.add_parser("cache-tokens", help="frozen V-JEPA 2 tokens of every clip frame")
-    add_params_arg(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    add_stage_parser(subparsers, "cache-tokens", "frozen V-JEPA 2 tokens of every clip frame", run)
 
 
 def run(args: argparse.Namespace, params: Params) -> int:

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import shutil
 from dataclasses import asdict
 from pathlib import Path
@@ -45,13 +44,10 @@ EVAL_FRAMES = 128  # validation frames of val/loss
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``pretrain-encoder`` subcommand."""
-    from mowm.cli import add_params_arg
+    from mowm.cli import add_stage_parser
 
-    p = subparsers.add_parser("pretrain-encoder",
-                              help="JEPA pre-training of the small V-JEPA 2 encoder + probe")
-    add_params_arg(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    add_stage_parser(subparsers, "pretrain-encoder",
+                     "JEPA pre-training of the small V-JEPA 2 encoder + probe", run)
 
 
 def run(args: argparse.Namespace, params: Params) -> int:
@@ -177,41 +173,6 @@ def run_probe(params: Params, encoder_path: Path, ds: FrameDataset) -> dict[str,
 
 
 # ----------------------------------------------------------------------------- stage
-def _replace_dir(tmp: Path, final: Path) -> None:
-    """Rename ``tmp`` to ``final``, replacing an older ``final`` (moved aside, then removed)."""
-    old = final.with_name(f".{final.name}.old-{os.getpid()}")
-    if final.exists():
-        if old.exists():
-            shutil.rmtree(old)
-        os.rename(final, old)
-    try:
-        os.rename(tmp, final)
-    except BaseException:
-        if old.exists():
-            os.rename(old, final)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def _remove_stale(final: Path) -> None:
-    """Remove temp / old siblings of ``final`` left by killed runs (their pid is gone)."""
-    pattern = re.compile(rf"\.{re.escape(final.name)}\.(?:tmp|old)-(\d+)")
-    for p in final.parent.iterdir():
-        m = pattern.fullmatch(p.name)
-        if m and (int(m[1]) == os.getpid() or not _pid_alive(int(m[1]))):
-            shutil.rmtree(p, ignore_errors=True)
-
-
 def pretrain_encoder(params: Params, *, progress: bool = True,
                      track: bool = True) -> dict[str, Any]:
     """The stage (see the module docstring); returns the summary written to ``probe.json``
@@ -225,10 +186,11 @@ def pretrain_encoder(params: Params, *, progress: bool = True,
     from mowm.encoders.jepa import JEPA, jepa_loss
     from mowm.encoders.probe import probe_rows
     from mowm.encoders.vjepa import build_config
-    from mowm.paths import ckpt_dir, model_dir
+    from mowm.io import remove_stale, replace_dir, write_json_atomic
+    from mowm.paths import model_dir
     from mowm.tracking import record_model
-    from mowm.train import TrainConfig, Trainer, seed_everything
-    from mowm.train.checkpoint import write_json_atomic
+    from mowm.train import seed_everything
+    from mowm.train.stage import fit_stage
 
     sec, seed = params.pretrain_encoder, params.base.seed
     train, val = _open(params, "training"), _open(params, "validation")
@@ -239,23 +201,20 @@ def pretrain_encoder(params: Params, *, progress: bool = True,
                  ema_start=sec.ema_start, ema_end=sec.ema_end, total_steps=sec.steps)
     final = model_dir(sec, params)
     final.parent.mkdir(parents=True, exist_ok=True)
-    _remove_stale(final)
+    remove_stale(final)
     tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
     tmp.mkdir()
     try:
         logged = {k: asdict(getattr(params, k))
                   for k in ("base", "clips", "encoder", "pretrain_encoder", "tokens")}
-        trainer = Trainer(model, train, jepa_loss, TrainConfig.for_stage(sec, params.base), tmp,
-                          stage=STAGE, ckpt_dir=ckpt_dir(STAGE, params),
-                          eval_fn=make_eval_fn(val_frames, sec.batch_size, seed),
-                          eval_every=sec.checkpoint_every, params=logged,
-                          tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
-                          track=track, progress=progress)
-        result = trainer.fit()
+        result = fit_stage(params, sec, model, train, jepa_loss, tmp, stage=STAGE,
+                           eval_fn=make_eval_fn(val_frames, sec.batch_size, seed),
+                           eval_every=sec.checkpoint_every, logged=logged, track=track,
+                           progress=progress)
         model.save_encoder(tmp / ENCODER_DIR)
         summary = run_probe(params, tmp / ENCODER_DIR, train)
         write_json_atomic(tmp / PROBE_FILE, summary)
-        _replace_dir(tmp, final)
+        replace_dir(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -19,7 +19,6 @@ and the normalisers' statistics) by :func:`save_policy`; :func:`load_policy` reb
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -27,17 +26,14 @@ from typing import Any
 
 import torch
 from safetensors.torch import load_file
-from torch import nn
 
 from mowm.config import PolicyConfig
 from mowm.policy.fusion import FUSIONS, build_fusion
 from mowm.policy.head import DiffusionHead, HeadCondition
 from mowm.policy.normalize import ROBOT_ANGLES, Normalizer, angle_features, snap_gripper
-from mowm.train.checkpoint import save_model_atomic, write_json_atomic
+from mowm.saved_model import CONFIG_FILE, MODEL_FILE, SavedModel
 
 FORMAT = "mowm-policy/1"
-CONFIG_FILE = "model_config.json"
-MODEL_FILE = "model.safetensors"
 ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "head_depth",
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
              "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
@@ -49,9 +45,13 @@ SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size"
               "action_dim", "state_dim")
 
 
-class Policy(nn.Module):
+class Policy(SavedModel):
     """Fusion ``variant`` + diffusion head for features of ``T`` steps x ``n_tokens`` tokens,
     action chunks ``[chunk, action_dim]`` and robot states of ``state_dim``."""
+
+    saved_format = FORMAT
+    saved_name = "policy"
+    saved_by = "mowm train-policy"
 
     def __init__(self, cfg: PolicyConfig, variant: str, *, c_low: int, c_latent: int,
                  d_text: int, n_tokens: int, image_size: int, T: int, chunk: int,
@@ -136,49 +136,46 @@ class Policy(nn.Module):
         arch["frame_channels"] = list(arch["frame_channels"])
         return {"format": FORMAT, **arch, **{k: getattr(self, k) for k in SHAPE_KEYS}}
 
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any]) -> Policy:
+        """An untrained policy from a ``model_config.json`` mapping (keys a model saved before
+        they existed lacks take :data:`ARCH_DEFAULTS`)."""
+        arch = {k: config[k] if k in config or k not in ARCH_DEFAULTS else ARCH_DEFAULTS[k]
+                for k in ARCH_KEYS}
+        arch["frame_channels"] = tuple(arch["frame_channels"])
+        shapes = {k: config[k] for k in SHAPE_KEYS}
+        return cls(PolicyConfig(**arch), shapes.pop("variant"), **shapes)
+
+    def load_weights(self, path: str | os.PathLike[str], device: str | torch.device) -> None:
+        """Load ``<path>/model.safetensors`` (strict), also as saved before
+        :mod:`mowm.policy.denoisers` (``head.*`` then, ``head.net.*`` now)."""
+        weights = self.weights_file(path)
+        state = load_file(str(weights), device=str(device))
+        if not any(k.startswith("head.net.") for k in state):  # saved before the denoisers
+            state = {f"head.net.{k[5:]}" if k.startswith("head.") else k: v
+                     for k, v in state.items()}
+        try:
+            self.load_state_dict(state, strict=True)
+        except RuntimeError as e:
+            raise ValueError(f"{weights}: weights do not fit {Path(path) / CONFIG_FILE}: {e}"
+                             ) from None
+
 
 def save_policy(model: Policy, out_dir: str | os.PathLike[str],
-                extra: dict[str, Any] | None = None) -> Path:
-    """Weights (temp file, then rename) and config of ``model`` in ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    save_model_atomic(model, out / MODEL_FILE)
-    write_json_atomic(out / CONFIG_FILE, {**model.config_dict(),
-                                          "extra": {**model.extra, **(extra or {})}})
-    return out
+                extra: dict[str, Any] | None = None, *, weights: bool = True) -> Path:
+    """Weights (temp file, then rename; unless ``weights`` is False, when the trainer wrote
+    them already) and config of ``model`` in ``out_dir``; ``extra`` adds to ``model.extra``."""
+    return model.save_pretrained(out_dir, {**model.extra, **(extra or {})}, weights=weights)
 
 
 def build_policy(config: Mapping[str, Any]) -> Policy:
     """An untrained :class:`Policy` from a ``model_config.json`` mapping."""
-    arch = {k: config[k] if k in config or k not in ARCH_DEFAULTS else ARCH_DEFAULTS[k]
-            for k in ARCH_KEYS}
-    arch["frame_channels"] = tuple(arch["frame_channels"])
-    shapes = {k: config[k] for k in SHAPE_KEYS}
-    return Policy(PolicyConfig(**arch), shapes.pop("variant"), **shapes)
+    return Policy.from_config(config)
 
 
 def load_policy(path: str | os.PathLike[str], device: str | torch.device = "cpu") -> Policy:
     """Rebuild a saved policy (eval mode); ``model.extra`` holds the saved ``extra``."""
-    f = Path(path) / CONFIG_FILE
-    if not f.is_file():
-        raise FileNotFoundError(f"{f}: no policy here (run `mowm train-policy`)")
-    cfg = json.loads(f.read_text())
-    if cfg.get("format") != FORMAT:
-        raise ValueError(f"{f}: format {cfg.get('format')!r} is not {FORMAT}")
-    model = build_policy(cfg)
-    weights = Path(path) / MODEL_FILE
-    if not weights.is_file():
-        raise FileNotFoundError(f"{weights}: missing weights of the policy")
-    state = load_file(str(weights), device=str(device))
-    if not any(k.startswith("head.net.") for k in state):  # saved before mowm.policy.denoisers
-        state = {f"head.net.{k[5:]}" if k.startswith("head.") else k: v
-                 for k, v in state.items()}
-    try:
-        model.load_state_dict(state, strict=True)
-    except RuntimeError as e:
-        raise ValueError(f"{weights}: weights do not fit {f}: {e}") from None
-    model.extra = dict(cfg.get("extra", {}))
-    return model.to(device).eval()
+    return Policy.from_pretrained(path, device)
 
 
 __all__ = ["ARCH_KEYS", "CONFIG_FILE", "FORMAT", "FUSIONS", "MODEL_FILE", "Policy",

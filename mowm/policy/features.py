@@ -142,8 +142,8 @@ def cache_features(params: Params, *, progress: bool = True) -> dict[str, Any]:
     """Features of every clip of both splits (atomically replaces the profile's cache)."""
     from tqdm import tqdm
 
-    from mowm.data.calvin import atomic_dir
     from mowm.data.clips import ClipDataset
+    from mowm.io import atomic_dir
     from mowm.paths import SPLITS, clips_split
 
     wm = WorldModels(params)
@@ -179,12 +179,9 @@ def cache_features(params: Params, *, progress: bool = True) -> dict[str, Any]:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``cache-features`` subcommand."""
-    from mowm.cli import add_params_arg
+    from mowm.cli import add_stage_parser
 
-    p = subparsers.add_parser("cache-features", help="frozen world-model features of all clips")
-    add_params_arg(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    add_stage_parser(subparsers, "cache-features", "frozen world-model features of all clips", run)
 
 
 def run(args: argparse.Namespace, params: Params) -> int:

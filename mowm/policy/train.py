@@ -22,7 +22,7 @@ import torch
 from mowm.config import Params
 
 STAGE = "train_policy"
-METRICS_FILE = "metrics.json"
+METRICS_FILE = "metrics.json"  # = mowm.train.stage.METRICS_FILE
 EVAL_SEED = 4321
 
 
@@ -44,8 +44,8 @@ def evaluate(model: Any, batch: dict[str, torch.Tensor], execute: int) -> dict[s
 def train_policy(params: Params, variant: str, *, progress: bool = True,
                  track: bool = True) -> dict[str, Any]:
     """Train the policy of ``variant``; returns a summary (``out``, ``metrics``, ...)."""
-    from mowm.data.calvin import atomic_dir
     from mowm.encoders.text import load_text_embeddings
+    from mowm.io import atomic_dir
     from mowm.paths import ckpt_dir, clips_split, model_dir, text_file
     from mowm.policy import Policy, save_policy
     from mowm.policy.data import PolicyClips, collate_batch
@@ -53,9 +53,9 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     from mowm.policy.fusion import FUSIONS, check_variants
     from mowm.policy.normalize import clip_statistics
     from mowm.tracking import record_model
-    from mowm.train import TrainConfig, Trainer, seed_everything
-    from mowm.train.checkpoint import write_json_atomic
-    from mowm.train.precision import precision, stage_precision
+    from mowm.train import seed_everything
+    from mowm.train.precision import stage_precision
+    from mowm.train.stage import LastEval, final_metrics, finish_model_dir, fit_stage
 
     check_variants([variant])
     if variant not in params.policy.variants:
@@ -84,11 +84,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     model.fit_statistics(*clip_statistics(train.clips))  # scene_obs: the `state` variant
     val_batch = val.batch()
     n_params = sum(p.numel() for p in model.parameters())
-    last: dict[str, Any] = {}
-
-    def eval_fn(m: torch.nn.Module, step: int) -> dict[str, float]:
-        last.update(step=step, metrics=evaluate(m, val_batch, cfg.execute_steps))
-        return last["metrics"]
+    ev = LastEval(lambda m: evaluate(m, val_batch, cfg.execute_steps))
 
     def loss_fn(m: torch.nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         return m(batch)
@@ -98,21 +94,16 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
               "model": {"parameters": n_params, "needs": list(model.needs()),
                         "train_clips": len(train), "val_clips": len(val)}}
     stage = f"{STAGE}_{variant}"
-    train_cfg = TrainConfig.for_stage(cfg, params.base)
     with atomic_dir(final, overwrite=True) as tmp:
-        result = Trainer(model, train, loss_fn, train_cfg, tmp, stage=stage,
-                         collate_fn=collate_batch,
-                         ckpt_dir=ckpt_dir(STAGE, params) / variant,
-                         eval_fn=eval_fn, eval_every=cfg.eval_every, params=logged,
-                         tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
-                         track=track, progress=progress).fit()
-        if last.get("step") != result.step:
-            with precision(train_cfg.precision):  # as the trainer's own evaluations
-                eval_fn(model, result.step)
-        metrics = {**last["metrics"], "step": result.step, "train_loss": result.loss,
-                   "parameters": n_params}
-        save_policy(model, tmp, {"world_models": hashes, "profile": params.base.profile})
-        write_json_atomic(tmp / METRICS_FILE, metrics)
+        result = fit_stage(params, cfg, model, train, loss_fn, tmp, stage=stage,
+                           ckpt=ckpt_dir(STAGE, params) / variant, eval_fn=ev,
+                           eval_every=cfg.eval_every, logged=logged, collate_fn=collate_batch,
+                           track=track, progress=progress)
+        metrics = final_metrics(ev.metrics, result, parameters=n_params)
+        # the trainer wrote the weights; trainer_state.json keeps the path it wrote them to
+        save_policy(model, tmp, {"world_models": hashes, "profile": params.base.profile},
+                    weights=False)
+        finish_model_dir(tmp, final, metrics, point_state=False)
     if track:
         record_model(result.run_id, stage, params.tracking, final, (final / METRICS_FILE,))
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
@@ -121,13 +112,10 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``train-policy`` subcommand."""
-    from mowm.cli import add_params_arg
+    from mowm.cli import add_stage_parser
 
-    p = subparsers.add_parser("train-policy", help="stage 2: one fusion variant's policy")
-    add_params_arg(p)
+    p = add_stage_parser(subparsers, "train-policy", "stage 2: one fusion variant's policy", run)
     p.add_argument("--variant", required=True, help="a fusion variant of policy.variants")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace, params: Params) -> int:

@@ -30,6 +30,9 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, load_model, save_file, save_model
 
+from mowm.io import fsync as _fsync
+from mowm.io import save_model_atomic, write_json_atomic
+
 MODEL_FILE = "model.safetensors"
 STATE_FILE = "state.safetensors"
 TRAINER_FILE = "trainer_state.json"
@@ -114,29 +117,6 @@ class Checkpoint:
     def step(self) -> int:
         """Optimiser steps taken when it was written."""
         return int(self.state["step"])
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write JSON to a temp file next to ``path`` and rename it into place."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, path)
-
-
-def save_model_atomic(model: torch.nn.Module, path: Path) -> None:
-    """``model``'s weights as safetensors at ``path`` (temp file, then rename)."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    save_model(model, str(tmp))
-    _fsync(tmp)
-    os.replace(tmp, path)
 
 
 def save_checkpoint(ckpt_dir: Path, step: int, model: torch.nn.Module,

@@ -19,22 +19,19 @@ arguments plus free ``extra`` such as the encoder hash) and ``model.safetensors`
 
 from __future__ import annotations
 
-import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import torch
 import torch.nn.functional as F
-from safetensors.torch import load_model
 from torch import nn
 
 from mowm.config import LatentWMConfig
-from mowm.train.checkpoint import save_model_atomic, write_json_atomic
+from mowm.saved_model import CONFIG_FILE, MODEL_FILE, SavedModel
 
 FORMAT = "mowm-latent-wm/1"
-CONFIG_FILE = "model_config.json"
-MODEL_FILE = "model.safetensors"
 ARCH_KEYS = ("width", "depth", "heads", "ffn_mult", "dropout")
 
 
@@ -79,9 +76,13 @@ class Block(nn.Module):
         return x + self.drop(self.w3(F.silu(g) * u))
 
 
-class LatentWorldModel(nn.Module):
+class LatentWorldModel(SavedModel):
     """F of eq. 2 over ``n_tokens`` (N_s) tokens of ``token_dim`` (D) per frame, text tokens of
     ``text_dim`` (at most ``max_text_tokens``), and up to ``T`` input frames."""
+
+    saved_format = FORMAT
+    saved_name = "latent world model"
+    saved_by = "mowm train-latent-wm"
 
     def __init__(self, cfg: LatentWMConfig, n_tokens: int, token_dim: int, text_dim: int, T: int,
                  max_text_tokens: int) -> None:
@@ -125,6 +126,13 @@ class LatentWorldModel(nn.Module):
         return {"format": FORMAT, **{k: getattr(self.cfg, k) for k in ARCH_KEYS},
                 "n_tokens": self.n_tokens, "token_dim": self.token_dim,
                 "text_dim": self.text_dim, "T": self.T, "max_text_tokens": self.max_text_tokens}
+
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any]) -> LatentWorldModel:
+        """An untrained F from a ``model_config.json`` mapping."""
+        arch = LatentWMConfig(**{k: config[k] for k in ARCH_KEYS})
+        return cls(arch, config["n_tokens"], config["token_dim"], config["text_dim"],
+                   config["T"], config["max_text_tokens"])
 
     def attention_mask(self, frames: int, text_mask: torch.Tensor) -> torch.Tensor:
         """Block-causal boolean mask [B, 1, L, L] (True = may attend) over ``[text, s_0 ..
@@ -224,46 +232,24 @@ class LatentWorldModel(nn.Module):
 def write_model_config(model: LatentWorldModel, out_dir: str | os.PathLike[str],
                        extra: dict[str, Any] | None = None) -> Path:
     """``<out_dir>/model_config.json``: :meth:`LatentWorldModel.config_dict` plus ``extra``."""
-    path = Path(out_dir) / CONFIG_FILE
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(path, {**model.config_dict(), "extra": dict(extra or {})})
-    return path
+    return model.save_config(out_dir, extra)
 
 
 def save_latent_wm(model: LatentWorldModel, out_dir: str | os.PathLike[str],
                    extra: dict[str, Any] | None = None) -> Path:
     """Weights (temp file, then rename) and config of ``model`` in ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    save_model_atomic(model, out / MODEL_FILE)
-    write_model_config(model, out, extra)
-    return out
+    return model.save_pretrained(out_dir, extra)
 
 
 def read_model_config(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The checked ``model_config.json`` of a latent world model directory."""
-    f = Path(path) / CONFIG_FILE
-    if not f.is_file():
-        raise FileNotFoundError(f"{f}: no latent world model here (run `mowm train-latent-wm`)")
-    cfg = json.loads(f.read_text())
-    if cfg.get("format") != FORMAT:
-        raise ValueError(f"{f}: format {cfg.get('format')!r} is not {FORMAT}")
-    return cfg
+    return LatentWorldModel.read_config(path)
 
 
 def load_latent_wm(path: str | os.PathLike[str], device: str | torch.device = "cpu"
                    ) -> LatentWorldModel:
     """Rebuild a saved F (eval mode); ``model.extra`` holds the saved ``extra``."""
-    cfg = read_model_config(path)
-    arch = LatentWMConfig(**{k: cfg[k] for k in ARCH_KEYS})
-    model = LatentWorldModel(arch, cfg["n_tokens"], cfg["token_dim"], cfg["text_dim"], cfg["T"],
-                             cfg["max_text_tokens"])
-    weights = Path(path) / MODEL_FILE
-    if not weights.is_file():
-        raise FileNotFoundError(f"{weights}: missing weights of the latent world model")
-    load_model(model, str(weights), strict=True, device=str(device))
-    model.extra = dict(cfg.get("extra", {}))
-    return model.to(device).eval()
+    return LatentWorldModel.from_pretrained(path, device)
 
 
 __all__ = ["CONFIG_FILE", "FORMAT", "MODEL_FILE", "Block", "LatentWorldModel", "latent_l1",

@@ -14,21 +14,18 @@ On disk (:func:`save_latent_decoder` / :func:`load_latent_decoder`): ``model_con
 
 from __future__ import annotations
 
-import json
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors.torch import load_model, save_model
 from torch import nn
 
 from mowm.config import ParamsError
+from mowm.saved_model import CONFIG_FILE, MODEL_FILE, SavedModel
 
 FORMAT = "mowm-latent-decoder/1"
-CONFIG_FILE = "model_config.json"
-MODEL_FILE = "model.safetensors"
 
 
 def decoder_mse(pred: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
@@ -36,8 +33,12 @@ def decoder_mse(pred: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
     return (pred - frames).pow(2).mean()
 
 
-class LatentDecoder(nn.Module):
+class LatentDecoder(SavedModel):
     """Tokens [B, g*g, D] -> image [B, 3, g * 2**n, g * 2**n] in [0, 1] (n = len(channels))."""
+
+    saved_format = FORMAT
+    saved_name = "latent decoder"
+    saved_by = "mowm train-latent-decoder"
 
     def __init__(self, grid: int, token_dim: int, channels: Sequence[int],
                  image_size: int) -> None:
@@ -54,6 +55,7 @@ class LatentDecoder(nn.Module):
                 "tokens.grid * 2**len(latent_decoder.channels) == clips.image_size)")
         self.grid, self.token_dim, self.image_size = grid, token_dim, image_size
         self.channels = channels
+        self.extra: dict[str, Any] = {}  # saved with the config (e.g. the encoder hash)
         self.register_buffer("token_mean", torch.zeros(token_dim))
         self.register_buffer("token_std", torch.ones(token_dim))
         ups: list[nn.Module] = []
@@ -75,6 +77,12 @@ class LatentDecoder(nn.Module):
         return {"format": FORMAT, "grid": self.grid, "token_dim": self.token_dim,
                 "channels": list(self.channels), "image_size": self.image_size}
 
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any]) -> LatentDecoder:
+        """An untrained decoder from a ``model_config.json`` mapping."""
+        return cls(config["grid"], config["token_dim"], config["channels"],
+                   config["image_size"])
+
     def forward(self, tokens: torch.Tensor) -> torch.Tensor:
         """Tokens [..., N_s, D] -> images [..., 3, S, S] (leading dims kept)."""
         lead = tokens.shape[:-2]
@@ -92,31 +100,13 @@ def save_latent_decoder(model: LatentDecoder, out_dir: str | os.PathLike[str],
                         extra: dict[str, Any] | None = None, *, weights: bool = True) -> Path:
     """``model_config.json`` (plus ``extra``) and, if ``weights``, ``model.safetensors`` (temp
     files, then rename)."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    if weights:
-        tmp = out / f".{MODEL_FILE}.tmp-{os.getpid()}"
-        save_model(model, str(tmp))
-        os.replace(tmp, out / MODEL_FILE)
-    tmp = out / f".{CONFIG_FILE}.tmp-{os.getpid()}"
-    tmp.write_text(json.dumps({**model.config_dict(), "extra": dict(extra or {})}, indent=1,
-                              sort_keys=True) + "\n")
-    os.replace(tmp, out / CONFIG_FILE)
-    return out
+    return model.save_pretrained(out_dir, extra, weights=weights)
 
 
 def load_latent_decoder(path: str | os.PathLike[str], device: str | torch.device = "cpu"
                         ) -> LatentDecoder:
-    """Rebuild a saved decoder (eval mode)."""
-    f = Path(path) / CONFIG_FILE
-    if not f.is_file():
-        raise FileNotFoundError(f"{f}: no latent decoder here (run `mowm train-latent-decoder`)")
-    cfg = json.loads(f.read_text())
-    if cfg.get("format") != FORMAT:
-        raise ValueError(f"{f}: format {cfg.get('format')!r} is not {FORMAT}")
-    model = LatentDecoder(cfg["grid"], cfg["token_dim"], cfg["channels"], cfg["image_size"])
-    load_model(model, str(Path(path) / MODEL_FILE), strict=True, device=str(device))
-    return model.to(device).eval()
+    """Rebuild a saved decoder (eval mode); ``model.extra`` holds the saved ``extra``."""
+    return LatentDecoder.from_pretrained(path, device)
 
 
 __all__ = ["CONFIG_FILE", "FORMAT", "MODEL_FILE", "LatentDecoder", "decoder_mse",

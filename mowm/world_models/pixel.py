@@ -27,24 +27,21 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import math
 import os
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import torch
 import torch.nn.functional as F
-from safetensors.torch import load_model, save_model
 from torch import nn
 
 from mowm.config import PixelWMConfig
+from mowm.saved_model import CONFIG_FILE, MODEL_FILE, SavedModel
 from mowm.world_models.pixel_data import LatentCodec, Resize, SpaceToDepth, SVDVae
 
 FORMAT = "mowm-pixel-wm/1"
-CONFIG_FILE = "model_config.json"
-MODEL_FILE = "model.safetensors"
 #: SVD img2vid's scheduler (``scheduler/scheduler_config.json``), what :meth:`sample` uses
 SVD_SCHEDULER = {"num_train_timesteps": 1000, "beta_start": 0.00085, "beta_end": 0.012,
                  "beta_schedule": "scaled_linear", "prediction_type": "v_prediction",
@@ -118,12 +115,17 @@ def build_unet(cfg: PixelWMConfig, channels: int, T: int, sample_size: int) -> n
 
 
 # ------------------------------------------------------------------------------ model
-class PixelWorldModel(nn.Module):
+class PixelWorldModel(SavedModel):
     """G: the SVD UNet on ``[z_t, z_0]`` with projected text tokens as cross-attention context.
 
     Frames are float in [0, 1]; ``text`` [B, N_c, D_text] and ``text_mask`` [B, N_c] are the
     text cache's tokens (padding is zeroed after the projection, so padded slots carry no value).
     """
+
+    saved_format = FORMAT
+    saved_name = "pixel world model"
+    saved_by = "mowm train-pixel-wm"
+    json_default = str  # diffusers' configs may hold values JSON has no type for
 
     def __init__(self, cfg: PixelWMConfig, unet: nn.Module, codec: LatentCodec, *, text_dim: int,
                  T: int, image_size: int, grid: int) -> None:
@@ -344,32 +346,34 @@ class PixelWorldModel(nn.Module):
                 "text_dim": self.text_dim, "T": self.T, "image_size": self.image_size,
                 "grid": self.grid, "c_low": self.c_low}
 
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any]) -> PixelWorldModel:
+        """An untrained G from a ``model_config.json`` mapping: the UNet (and VAE) from their
+        saved diffusers configs, no pretrained dir read."""
+        from diffusers import AutoencoderKLTemporalDecoder, UNetSpatioTemporalConditionModel
 
-def _write_json_atomic(path: Path, data: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=str) + "\n")
-    os.replace(tmp, path)
+        section = _section(config["pixel_wm"])
+        unet = UNetSpatioTemporalConditionModel.from_config(config["unet"])
+        lat = config["latent"]
+        if lat["kind"] == "vae":
+            codec: LatentCodec = SVDVae(AutoencoderKLTemporalDecoder.from_config(config["vae"]))
+        else:
+            codec = (SpaceToDepth if lat["kind"] == "s2d" else Resize)(int(lat["factor"]))
+            codec.scaling_factor = float(lat["scaling_factor"])
+        return cls(section, unet, codec, text_dim=config["text_dim"], T=config["T"],
+                   image_size=config["image_size"], grid=config["grid"])
 
 
 def write_model_config(model: PixelWorldModel, out_dir: str | os.PathLike[str],
                        extra: dict[str, Any] | None = None) -> Path:
     """``<out_dir>/model_config.json``: :meth:`PixelWorldModel.config_dict` plus ``extra``."""
-    path = Path(out_dir) / CONFIG_FILE
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _write_json_atomic(path, {**model.config_dict(), "extra": dict(extra or {})})
-    return path
+    return model.save_config(out_dir, extra)
 
 
 def save_pixel_wm(model: PixelWorldModel, out_dir: str | os.PathLike[str],
                   extra: dict[str, Any] | None = None) -> Path:
     """Weights (temp file, then rename) and config of ``model`` in ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = out / f".{MODEL_FILE}.tmp-{os.getpid()}"
-    save_model(model, str(tmp))
-    os.replace(tmp, out / MODEL_FILE)
-    write_model_config(model, out, extra)
-    return out
+    return model.save_pretrained(out_dir, extra)
 
 
 def _section(raw: dict[str, Any]) -> PixelWMConfig:
@@ -381,30 +385,7 @@ def _section(raw: dict[str, Any]) -> PixelWMConfig:
 def load_pixel_wm(path: str | os.PathLike[str], device: str | torch.device = "cpu"
                   ) -> PixelWorldModel:
     """Rebuild a saved G from its directory alone (eval mode; no pretrained dir is read)."""
-    from diffusers import AutoencoderKLTemporalDecoder, UNetSpatioTemporalConditionModel
-
-    f = Path(path) / CONFIG_FILE
-    if not f.is_file():
-        raise FileNotFoundError(f"{f}: no pixel world model here (run `mowm train-pixel-wm`)")
-    cfg = json.loads(f.read_text())
-    if cfg.get("format") != FORMAT:
-        raise ValueError(f"{f}: format {cfg.get('format')!r} is not {FORMAT}")
-    section = _section(cfg["pixel_wm"])
-    unet = UNetSpatioTemporalConditionModel.from_config(cfg["unet"])
-    lat = cfg["latent"]
-    if lat["kind"] == "vae":
-        codec: LatentCodec = SVDVae(AutoencoderKLTemporalDecoder.from_config(cfg["vae"]))
-    else:
-        codec = (SpaceToDepth if lat["kind"] == "s2d" else Resize)(int(lat["factor"]))
-        codec.scaling_factor = float(lat["scaling_factor"])
-    model = PixelWorldModel(section, unet, codec, text_dim=cfg["text_dim"], T=cfg["T"],
-                            image_size=cfg["image_size"], grid=cfg["grid"])
-    weights = Path(path) / MODEL_FILE
-    if not weights.is_file():
-        raise FileNotFoundError(f"{weights}: missing weights of the pixel world model")
-    load_model(model, str(weights), strict=True, device=str(device))
-    model.extra = dict(cfg.get("extra", {}))
-    return model.to(device).eval()
+    return PixelWorldModel.from_pretrained(path, device)
 
 
 __all__ = ["CONFIG_FILE", "FORMAT", "MODEL_FILE", "SVD_SCHEDULER", "LatentCodec",

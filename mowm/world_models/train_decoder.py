@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,7 +31,7 @@ if TYPE_CHECKING:  # torch is imported when a stage runs, not when the CLI is bu
     import torch
 
 STAGE = "train_latent_decoder"
-METRICS_FILE = "metrics.json"
+METRICS_FILE = "metrics.json"  # = mowm.train.stage.METRICS_FILE
 STRIP_FILE = "strip.png"
 VAL_FRAMES = 512  # validation frames of val/mse
 PRED_CLIPS = 64  # validation clips of pred_mse / copy_mse
@@ -86,12 +85,12 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
     ``encoder_hash`` None skips the token caches' encoder check (tests)."""
     import torch
 
-    from mowm.data.calvin import atomic_dir
     from mowm.encoders.text import load_text_embeddings
-    from mowm.paths import ckpt_dir, clips_split, model_dir, text_file, tokens_split
+    from mowm.io import atomic_dir
+    from mowm.paths import clips_split, model_dir, text_file, tokens_split
     from mowm.tracking import record_model
-    from mowm.train import TrainConfig, Trainer, seed_everything
-    from mowm.train.checkpoint import TRAINER_FILE, write_json_atomic
+    from mowm.train import seed_everything
+    from mowm.train.stage import finish_model_dir, fit_stage
     from mowm.world_models.latent import load_latent_wm
     from mowm.world_models.latent_data import (
         LatentClips,
@@ -99,7 +98,7 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
         frames_to_tensor,
         token_stats,
     )
-    from mowm.world_models.latent_decoder import LatentDecoder, decoder_mse, save_latent_decoder
+    from mowm.world_models.latent_decoder import LatentDecoder, decoder_mse
 
     t0 = time.perf_counter()
     cfg = params.latent_decoder
@@ -135,12 +134,9 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
               "model": {**decoder.config_dict(), "train_frames": len(train),
                         "parameters": sum(p.numel() for p in decoder.parameters())}}
     with atomic_dir(final, overwrite=True) as tmp:
-        result = Trainer(decoder, train, loss_fn,
-                         TrainConfig.for_stage(cfg, params.base), tmp, stage=STAGE,
-                         ckpt_dir=ckpt_dir(STAGE, params), eval_fn=eval_fn,
-                         eval_every=cfg.checkpoint_every, params=logged,
-                         tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
-                         track=track, progress=progress).fit()
+        result = fit_stage(params, cfg, decoder, train, loss_fn, tmp, stage=STAGE,
+                           eval_fn=eval_fn, eval_every=cfg.checkpoint_every, logged=logged,
+                           track=track, progress=progress)
         decoder.eval()
         # decoded predictions of F on the unseen scene, against decoded copies of s_0
         clips = LatentClips(clips_split(params, "validation"), tokens_split(params, "validation"),
@@ -161,12 +157,9 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
                             [f"scene D clip {i}: {clips.instructions[i]}" for i in range(n)],
                             scale=max(1, min(4, 128 // size)))
         strip.save(tmp / STRIP_FILE)
-        save_latent_decoder(decoder, tmp, {"encoder_hash": train.cache.encoder_hash,
-                                           "latent_wm": str(wm_dir), "stage": STAGE},
-                            weights=False)
-        state = json.loads((tmp / TRAINER_FILE).read_text())
-        write_json_atomic(tmp / TRAINER_FILE, {**state, "model": str(final / "model.safetensors")})
-        write_json_atomic(tmp / METRICS_FILE, metrics)
+        decoder.save_config(tmp, {"encoder_hash": train.cache.encoder_hash,
+                                  "latent_wm": str(wm_dir), "stage": STAGE})
+        finish_model_dir(tmp, final, metrics)
     if track:
         record_model(result.run_id, STAGE, params.tracking, final,
                      (final / STRIP_FILE, final / METRICS_FILE),
@@ -178,13 +171,10 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``train-latent-decoder`` subcommand."""
-    from mowm.cli import add_params_arg
+    from mowm.cli import add_stage_parser
 
-    p = subparsers.add_parser("train-latent-decoder",
-                              help="tokens -> frames decoder (paper 4.3) and the PNG strip")
-    add_params_arg(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    add_stage_parser(subparsers, "train-latent-decoder",
+                     "tokens -> frames decoder (paper 4.3) and the PNG strip", run)
 
 
 def run(args: argparse.Namespace, params: Params) -> int:

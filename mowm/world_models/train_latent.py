@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
@@ -30,7 +29,7 @@ if TYPE_CHECKING:  # torch is imported when a stage runs, not when the CLI is bu
     import torch
 
 STAGE = "train_latent_wm"
-METRICS_FILE = "metrics.json"
+METRICS_FILE = "metrics.json"  # = mowm.train.stage.METRICS_FILE
 EVAL_BATCH = 64
 
 
@@ -91,14 +90,13 @@ def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool 
     checked against the token caches; None skips the check (tests). Returns a summary.
     """
 
-    from mowm.data.calvin import atomic_dir
     from mowm.encoders.text import load_text_embeddings
-    from mowm.paths import ckpt_dir, clips_split, model_dir, text_file, tokens_split
+    from mowm.io import atomic_dir
+    from mowm.paths import clips_split, model_dir, text_file, tokens_split
     from mowm.tracking import record_model
-    from mowm.train import TrainConfig, Trainer, seed_everything
-    from mowm.train.checkpoint import TRAINER_FILE, write_json_atomic
-    from mowm.train.precision import precision
-    from mowm.world_models.latent import LatentWorldModel, write_model_config
+    from mowm.train import seed_everything
+    from mowm.train.stage import LastEval, final_metrics, finish_model_dir, fit_stage
+    from mowm.world_models.latent import CONFIG_FILE, LatentWorldModel
     from mowm.world_models.latent_data import LatentClips, token_stats
 
     t0 = time.perf_counter()
@@ -120,38 +118,24 @@ def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool 
     model.set_token_stats(*token_stats(train.cache.tokens))
     n_params = sum(p.numel() for p in model.parameters())
     val_batch = val.batch()
-    last: dict[str, Any] = {}
-
-    def eval_fn(m: torch.nn.Module, step: int) -> dict[str, float]:
-        last.clear()
-        last.update(step=step, metrics=evaluate(m, val_batch))
-        return last["metrics"]
-
     final = model_dir(cfg, params)
-    train_cfg = TrainConfig.for_stage(cfg, params.base)
     extra = {"encoder_hash": train.cache.encoder_hash, "grid": train.cache.grid,
              "stage": STAGE, "profile": params.base.profile}
     logged = {"latent_wm": dataclasses.asdict(cfg), "tokens": dataclasses.asdict(params.tokens),
               "clips": dataclasses.asdict(params.clips),
               "model": {**model.config_dict(), "parameters": n_params,
                         "train_clips": len(train), "val_clips": len(val)}}
+    ev = LastEval(lambda m: evaluate(m, val_batch))
     with atomic_dir(final, overwrite=True) as tmp:
-        result = Trainer(model, train, make_loss(), train_cfg, tmp, stage=STAGE,
-                         ckpt_dir=ckpt_dir(STAGE, params), eval_fn=eval_fn,
-                         eval_every=cfg.eval_every, params=logged,
-                         tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
-                         track=track, progress=progress).fit()
-        if last.get("step") != result.step:  # resumed past the end: no final eval ran
-            with precision(train_cfg.precision):  # as the trainer's own evaluations
-                eval_fn(model, result.step)
-        metrics = {**last["metrics"], "step": result.step, "train_loss": result.loss}
-        write_model_config(model, tmp, extra)
-        state = json.loads((tmp / TRAINER_FILE).read_text())
-        write_json_atomic(tmp / TRAINER_FILE, {**state, "model": str(final / "model.safetensors")})
-        write_json_atomic(tmp / METRICS_FILE, metrics)
+        result = fit_stage(params, cfg, model, train, make_loss(), tmp, stage=STAGE, eval_fn=ev,
+                           eval_every=cfg.eval_every, logged=logged, track=track,
+                           progress=progress)
+        metrics = final_metrics(ev.metrics, result)
+        model.save_config(tmp, extra)
+        finish_model_dir(tmp, final, metrics)
     if track:
         record_model(result.run_id, STAGE, params.tracking, final,
-                     (final / METRICS_FILE, final / "model_config.json"))
+                     (final / METRICS_FILE, final / CONFIG_FILE))
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
             "train_clips": len(train), "val_clips": len(val),
             "seconds": time.perf_counter() - t0}
@@ -159,12 +143,9 @@ def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``train-latent-wm`` subcommand."""
-    from mowm.cli import add_params_arg
+    from mowm.cli import add_stage_parser
 
-    p = subparsers.add_parser("train-latent-wm", help="train the latent world model F (eq. 2)")
-    add_params_arg(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    add_stage_parser(subparsers, "train-latent-wm", "train the latent world model F (eq. 2)", run)
 
 
 def run(args: argparse.Namespace, params: Params) -> int:

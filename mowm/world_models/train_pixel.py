@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import time
 from collections.abc import Callable
 from typing import Any
@@ -32,7 +31,7 @@ import torch
 from mowm.config import Params
 
 STAGE = "train_pixel_wm"
-METRICS_FILE = "metrics.json"
+METRICS_FILE = "metrics.json"  # = mowm.train.stage.METRICS_FILE
 EVAL_BATCH = 32
 EVAL_SEED = 1234
 #: pixel_wm keys that may change between a killed run and its resume (the trainer's own
@@ -99,14 +98,13 @@ def make_loss() -> Callable[[torch.nn.Module, dict[str, torch.Tensor]], Any]:
 def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
                    ) -> dict[str, Any]:
     """Train G on the training split, evaluate on validation, write the model directory."""
-    from mowm.data.calvin import atomic_dir
     from mowm.encoders.text import load_text_embeddings
-    from mowm.paths import ckpt_dir, clips_split, model_dir, text_file
+    from mowm.io import atomic_dir
+    from mowm.paths import clips_split, model_dir, text_file
     from mowm.tracking import record_model
-    from mowm.train import TrainConfig, Trainer, seed_everything
-    from mowm.train.checkpoint import TRAINER_FILE, write_json_atomic
-    from mowm.train.precision import precision
-    from mowm.world_models.pixel import CONFIG_FILE, PixelWorldModel, write_model_config
+    from mowm.train import seed_everything
+    from mowm.train.stage import LastEval, final_metrics, finish_model_dir, fit_stage
+    from mowm.world_models.pixel import CONFIG_FILE, PixelWorldModel
     from mowm.world_models.pixel_data import PixelClips
 
     t0 = time.perf_counter()
@@ -123,34 +121,20 @@ def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
                                   grid=grid)
     n_params = sum(p.numel() for p in model.parameters() if p.requires_grad)
     val_batch = val.batch()
-    last: dict[str, Any] = {}
-
-    def eval_fn(m: torch.nn.Module, step: int) -> dict[str, float]:
-        last.clear()
-        last.update(step=step, metrics=evaluate(m, val_batch))
-        return last["metrics"]
-
     final = model_dir(cfg, params)
-    train_cfg = TrainConfig.for_stage(cfg, params.base)
     extra = {"stage": STAGE, "profile": params.base.profile, "text_encoder": text.encoder}
     logged = {"pixel_wm": dataclasses.asdict(cfg), "clips": dataclasses.asdict(params.clips),
               "model": {"parameters": n_params, "c_low": model.c_low, "grid": grid,
                         "latent": model.codec.kind, "train_clips": len(train),
                         "val_clips": len(val)}}
+    ev = LastEval(lambda m: evaluate(m, val_batch))
     with atomic_dir(final, overwrite=True) as tmp:
-        result = Trainer(model, train, make_loss(), train_cfg, tmp, stage=STAGE,
-                         ckpt_dir=ckpt_dir(STAGE, params), eval_fn=eval_fn,
-                         eval_every=cfg.eval_every, params=logged, identity=model_spec(model),
-                         tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
-                         track=track, progress=progress).fit()
-        if last.get("step") != result.step:  # resumed past the end: no final eval ran
-            with precision(train_cfg.precision):  # as the trainer's own evaluations
-                eval_fn(model, result.step)
-        metrics = {**last["metrics"], "step": result.step, "train_loss": result.loss}
-        write_model_config(model, tmp, extra)
-        state = json.loads((tmp / TRAINER_FILE).read_text())
-        write_json_atomic(tmp / TRAINER_FILE, {**state, "model": str(final / "model.safetensors")})
-        write_json_atomic(tmp / METRICS_FILE, metrics)
+        result = fit_stage(params, cfg, model, train, make_loss(), tmp, stage=STAGE, eval_fn=ev,
+                           eval_every=cfg.eval_every, logged=logged, identity=model_spec(model),
+                           track=track, progress=progress)
+        metrics = final_metrics(ev.metrics, result)
+        model.save_config(tmp, extra)
+        finish_model_dir(tmp, final, metrics)
     if track:
         record_model(result.run_id, STAGE, params.tracking, final,
                      (final / METRICS_FILE, final / CONFIG_FILE))
@@ -161,12 +145,9 @@ def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``train-pixel-wm`` subcommand."""
-    from mowm.cli import add_params_arg
+    from mowm.cli import add_stage_parser
 
-    p = subparsers.add_parser("train-pixel-wm", help="train the pixel world model G (eq. 1)")
-    add_params_arg(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    add_stage_parser(subparsers, "train-pixel-wm", "train the pixel world model G (eq. 1)", run)
 
 
 def run(args: argparse.Namespace, params: Params) -> int:

@@ -63,11 +63,10 @@ def visualize_pixel_wm(params: Params, *, track: bool = True, progress: bool = T
     """Strips and metrics of G on the validation split (see the module); returns a summary."""
     from tqdm import tqdm
 
-    from mowm.data.calvin import atomic_dir
     from mowm.encoders.text import load_text_embeddings
+    from mowm.io import atomic_dir, write_json_atomic
     from mowm.paths import clips_split, model_dir, text_file
     from mowm.tracking import Tracker
-    from mowm.train.checkpoint import write_json_atomic
     from mowm.train.precision import precision, stage_precision
     from mowm.world_models.pixel import load_pixel_wm
     from mowm.world_models.pixel_data import PixelClips
@@ -127,13 +126,10 @@ def visualize_pixel_wm(params: Params, *, track: bool = True, progress: bool = T
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``visualize-pixel-wm`` subcommand."""
-    from mowm.cli import add_params_arg
+    from mowm.cli import add_stage_parser
 
-    p = subparsers.add_parser("visualize-pixel-wm",
-                              help="PNG strips and one-step / sampled error of the pixel WM")
-    add_params_arg(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    add_stage_parser(subparsers, "visualize-pixel-wm",
+                     "PNG strips and one-step / sampled error of the pixel WM", run)
 
 
 def run(args: argparse.Namespace, params: Params) -> int:

@@ -1,0 +1,103 @@
+"""The skeleton every training stage fills in: data, model, loss, eval, save.
+
+A training stage (``train_latent_wm``, ``train_latent_decoder``, ``train_pixel_wm``,
+``train_policy``, ``pretrain_encoder``) does, in this order:
+
+1. data: open its training and validation sets (stage-specific, with its own checks);
+2. model: ``seed_everything(base.seed)``, then build the model (so its init is the seed's);
+3. loss and eval: a ``loss_fn(model, batch)`` and an ``eval_fn(model, step)`` for the trainer;
+   wrapped in :class:`LastEval`, the last evaluation is kept for ``metrics.json``;
+4. fit: :func:`fit_stage` runs the shared :class:`~mowm.train.Trainer` with the optimisation
+   settings of the stage's params section (:meth:`TrainConfig.for_stage`), checkpoints in
+   ``checkpoints/<stage>/<profile>`` and the stage's MLflow run, into the temp dir of
+   :func:`mowm.io.atomic_dir`; the trainer writes ``model.safetensors`` and
+   ``trainer_state.json`` there;
+5. save: the model's config (:meth:`mowm.saved_model.SavedModel.save_config`), then
+   :func:`finish_model_dir` (``trainer_state.json`` pointed at the final directory,
+   ``metrics.json``), and after the rename :func:`mowm.tracking.record_model`.
+
+Only the stage-specific parts live in the stage modules.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from torch import nn
+
+from mowm.config import Params
+from mowm.io import write_json_atomic
+from mowm.train.checkpoint import MODEL_FILE, TRAINER_FILE
+from mowm.train.trainer import LossFn, TrainConfig, Trainer, TrainResult
+
+METRICS_FILE = "metrics.json"
+
+
+class LastEval:
+    """The trainer's ``eval_fn`` that keeps its last result: ``evaluate(model)`` -> metrics,
+    called every ``eval_every`` steps and at the end; :attr:`step` and :attr:`metrics` are
+    those of the last call."""
+
+    def __init__(self, evaluate: Callable[[nn.Module], dict[str, float]]) -> None:
+        self.evaluate = evaluate
+        self.step: int | None = None
+        self.metrics: dict[str, float] = {}
+
+    def __call__(self, model: nn.Module, step: int) -> dict[str, float]:
+        self.step, self.metrics = step, self.evaluate(model)
+        return self.metrics
+
+    def ensure(self, model: nn.Module, step: int, precision_kind: str) -> dict[str, float]:
+        """The metrics at ``step``: a run resumed past its end ran no final evaluation, so it
+        runs here, in the trainer's precision (as the trainer's own evaluations)."""
+        if self.step != step:
+            from mowm.train.precision import precision
+
+            with precision(precision_kind):
+                self(model, step)
+        return self.metrics
+
+
+def fit_stage(params: Params, section: Any, model: nn.Module, data: Any, loss_fn: LossFn,
+              out_dir: Path, *, stage: str, ckpt: Path | None = None,
+              eval_fn: LastEval | Callable[[nn.Module, int], dict[str, float]] | None = None,
+              eval_every: int = 0, logged: Mapping[str, Any] | None = None, track: bool = True,
+              progress: bool = True, **trainer_kw: Any) -> TrainResult:
+    """Train ``model`` on ``data`` with the shared trainer and the settings of ``section`` (a
+    params section; ``base`` gives seed and precision) into ``out_dir``; checkpoints in
+    ``ckpt`` (default ``checkpoints/<stage>/<profile>``), tracked to ``params.tracking``.
+    A :class:`LastEval` ``eval_fn`` has evaluated the final step when this returns.
+    ``trainer_kw``: further :class:`Trainer` keywords (``collate_fn``, ``identity``)."""
+    from mowm.paths import ckpt_dir
+
+    config = TrainConfig.for_stage(section, params.base)
+    result = Trainer(model, data, loss_fn, config, out_dir, stage=stage,
+                     ckpt_dir=ckpt if ckpt is not None else ckpt_dir(stage, params),
+                     eval_fn=eval_fn, eval_every=eval_every, params=logged,
+                     tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
+                     track=track, progress=progress, **trainer_kw).fit()
+    if isinstance(eval_fn, LastEval):
+        eval_fn.ensure(model, result.step, config.precision)
+    return result
+
+
+def final_metrics(metrics: Mapping[str, Any], result: TrainResult, **more: Any
+                  ) -> dict[str, Any]:
+    """``metrics.json``: the last evaluation plus the step and final training loss."""
+    return {**metrics, "step": result.step, "train_loss": result.loss, **more}
+
+
+def finish_model_dir(tmp: Path, final: Path, metrics: Mapping[str, Any], *,
+                     point_state: bool = True) -> None:
+    """In the stage's temp dir ``tmp`` (renamed to ``final`` next): ``trainer_state.json``'s
+    ``model`` pointed at ``final``'s weights (``point_state``), ``metrics.json`` written."""
+    if point_state:
+        state = json.loads((tmp / TRAINER_FILE).read_text())
+        write_json_atomic(tmp / TRAINER_FILE, {**state, "model": str(final / MODEL_FILE)})
+    write_json_atomic(tmp / METRICS_FILE, metrics)
+
+
+__all__ = ["METRICS_FILE", "LastEval", "final_metrics", "finish_model_dir", "fit_stage"]
