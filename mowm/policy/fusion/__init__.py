@@ -6,8 +6,10 @@ a new variant is one new file with ``@FUSIONS.register("<file name>")`` on its c
 enabling it is a ``policy.variants`` edit in params.
 
 The interface is uniform: the constructor takes
-``(cfg: PolicyConfig, *, c_low, c_latent, d_text, n_tokens, image_size)`` and ``forward`` takes
-keyword arguments only,
+``(cfg: PolicyConfig, *, c_low, c_latent, d_text, n_tokens, image_size)`` (a variant builds its
+layers in :meth:`Fusion.build`; the base class builds eq. 4's projections ``w_pixel`` and
+``w_latent`` for the variants whose ``needs_pixel`` / ``needs_latent`` are set) and ``forward``
+takes keyword arguments only,
 
 * ``phi_pixel`` [B, T, N_s, C_low]: Phi_pixel of eq. 3 (the pixel world model's features);
 * ``phi_latent`` [B, T, N_s, C_latent]: Phi_latent (the latent world model's predictions);
@@ -73,6 +75,18 @@ class Fusion(nn.Module):
         self.cfg, self.dim = cfg, cfg.dim
         self.c_low, self.c_latent, self.d_text = c_low, c_latent, d_text
         self.n_tokens, self.image_size = n_tokens, image_size
+        # eq. 4: Phi' = W Phi (after a LayerNorm) for each world model's features it reads
+        if type(self).needs_pixel:
+            self.w_pixel = projection(c_low, cfg.dim)
+        if type(self).needs_latent:
+            self.w_latent = projection(c_latent, cfg.dim)
+        self.build()
+
+    def build(self) -> None:
+        """The variant's own layers, built after eq. 4's ``w_pixel`` / ``w_latent`` (from
+        ``self.cfg``, ``self.dim``, ``self.c_low``, ``self.c_latent``, ``self.d_text``,
+        ``self.n_tokens``, ``self.image_size``); a variant sets ``needs_*`` flags that its
+        options change here too."""
 
     def needs(self) -> tuple[str, ...]:
         """The ``forward`` inputs this variant reads (a subset of :data:`INPUTS`; a variant

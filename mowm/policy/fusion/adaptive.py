@@ -18,7 +18,6 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from mowm.config import PolicyConfig
 from mowm.policy.fusion import FUSIONS, Fusion, projection
 
 
@@ -30,14 +29,9 @@ class AdaptiveFusion(Fusion):
     needs_latent = True
     needs_text = True
 
-    def __init__(self, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_text: int,
-                 n_tokens: int, image_size: int) -> None:
-        super().__init__(cfg, c_low=c_low, c_latent=c_latent, d_text=d_text, n_tokens=n_tokens,
-                         image_size=image_size)
-        d = cfg.dim
-        self.w_pixel = projection(c_low, d)
-        self.w_latent = projection(c_latent, d)
-        self.w_text = projection(d_text, d)
+    def build(self) -> None:
+        d = self.dim
+        self.w_text = projection(self.d_text, d)
         self.gate_mlp = nn.Sequential(nn.LayerNorm(3 * d), nn.Linear(3 * d, d), nn.GELU(),
                                       nn.Linear(d, 1))
 

@@ -14,8 +14,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from mowm.config import PolicyConfig
-from mowm.policy.fusion import FUSIONS, Fusion, projection
+from mowm.policy.fusion import FUSIONS, Fusion
 
 GATE_INIT = 0.1
 
@@ -27,13 +26,8 @@ class ConcatFusion(Fusion):
     needs_pixel = True
     needs_latent = True
 
-    def __init__(self, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_text: int,
-                 n_tokens: int, image_size: int) -> None:
-        super().__init__(cfg, c_low=c_low, c_latent=c_latent, d_text=d_text, n_tokens=n_tokens,
-                         image_size=image_size)
-        d = cfg.dim
-        self.w_pixel = projection(c_low, d)
-        self.w_latent = projection(c_latent, d)
+    def build(self) -> None:
+        d = self.dim
         self.fuse_proj = nn.Linear(2 * d, d)
         self.w_gate = nn.Linear(d, d, bias=False)
         with torch.no_grad():

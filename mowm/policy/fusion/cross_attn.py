@@ -15,9 +15,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from mowm.config import PolicyConfig
 from mowm.policy.blocks import Attention
-from mowm.policy.fusion import FUSIONS, Fusion, projection
+from mowm.policy.fusion import FUSIONS, Fusion
 
 
 @FUSIONS.register("cross_attn")
@@ -27,14 +26,9 @@ class CrossAttnFusion(Fusion):
     needs_pixel = True
     needs_latent = True
 
-    def __init__(self, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_text: int,
-                 n_tokens: int, image_size: int) -> None:
-        super().__init__(cfg, c_low=c_low, c_latent=c_latent, d_text=d_text, n_tokens=n_tokens,
-                         image_size=image_size)
-        d = cfg.dim
-        self.w_pixel = projection(c_low, d)
-        self.w_latent = projection(c_latent, d)
-        self.pos = nn.Parameter(torch.randn(n_tokens, d) * 0.02)
+    def build(self) -> None:
+        d, cfg = self.dim, self.cfg
+        self.pos = nn.Parameter(torch.randn(self.n_tokens, d) * 0.02)
         self.norm_q, self.norm_kv, self.norm_ffn = nn.LayerNorm(d), nn.LayerNorm(d), \
             nn.LayerNorm(d)
         self.attn = Attention(d, cfg.fusion_heads, cfg.dropout, cross=True)

@@ -15,7 +15,6 @@ import math
 import torch
 from torch import nn
 
-from mowm.config import PolicyConfig
 from mowm.policy.fusion import FUSIONS, Fusion, token_grid
 
 
@@ -25,10 +24,8 @@ class FrameFusion(Fusion):
 
     needs_frame = True
 
-    def __init__(self, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_text: int,
-                 n_tokens: int, image_size: int) -> None:
-        super().__init__(cfg, c_low=c_low, c_latent=c_latent, d_text=d_text, n_tokens=n_tokens,
-                         image_size=image_size)
+    def build(self) -> None:
+        cfg, n_tokens, image_size = self.cfg, self.n_tokens, self.image_size
         grid = token_grid(n_tokens)
         if image_size // 2 ** len(cfg.frame_channels) < grid:
             raise ValueError(f"fusion 'none': image_size {image_size} halved "

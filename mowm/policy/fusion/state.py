@@ -21,7 +21,6 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from mowm.config import PolicyConfig
 from mowm.policy.fusion import FUSIONS, SCENE_OBS_DIM, Fusion
 from mowm.policy.normalize import SCENE_ANGLES, Normalizer, angle_features
 
@@ -36,10 +35,8 @@ class StateFusion(Fusion):
 
     needs_scene = True
 
-    def __init__(self, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_text: int,
-                 n_tokens: int, image_size: int) -> None:
-        super().__init__(cfg, c_low=c_low, c_latent=c_latent, d_text=d_text, n_tokens=n_tokens,
-                         image_size=image_size)
+    def build(self) -> None:
+        cfg, n_tokens, d_text = self.cfg, self.n_tokens, self.d_text
         self.needs_robot, self.needs_text = cfg.scene_relative, cfg.scene_text
         self.angles = SCENE_ANGLES if cfg.angles == "sincos" else ()
         width = SCENE_OBS_DIM + len(self.angles) + (9 if cfg.scene_relative else 0)
