@@ -5,7 +5,8 @@ Each arm is a policy overlay (e.g. batch size, lr, head) trained with the stage'
 and data/features + models/ for the world-model variants), in ``<work>/<arm>/``. Then, per arm:
 
 * ``fit``: the action error of DDIM samples on 256 random training clips and 256 validation
-  (scene D) clips, and R^2 = 1 - MSE / Var of the demonstrated actions (dims 0-5);
+  (scene D) clips, and R^2 = 1 - MSE / Var of the demonstrated actions (dims 0-5); with
+  ``--heldout-run`` also on 256 clips of other episodes of the seen scenes (``fit_heldout``);
 * ``starts``: experiments/diagnose_policy.py: training subtasks from their recorded start states
   with the training and the evaluation instruction (``--starts`` windows);
 * ``tasks``: ``mowm eval-tasks`` (the default params: every task, seen scenes in turn);
@@ -67,6 +68,8 @@ ARMS: dict[str, str] = {
                                  "scene_relative: true, scene_text: true",
     "b256_lr1e-3_1500_text": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                              "scene_text: true",
+    "b256_lr1e-3_1500_drop0.1": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                                "dropout: 0.1",
 }
 FIT_CLIPS = 256
 
@@ -152,6 +155,14 @@ def run_arm(args: argparse.Namespace, arm: str, seed: int) -> dict[str, Any]:
     row["train_s"] = round(mowm(d, "train-policy", "--variant", args.variant, "--no-progress"),
                            1)
     row["fit"] = fit(d, args.variant)
+    if args.heldout_run is not None:  # R^2 on other episodes of the seen scenes
+        h = d / "heldout"
+        if not h.exists():
+            h.mkdir()
+            (h / "data").symlink_to(args.heldout_run.resolve() / "data")
+            for f in ("models", "params.yaml", "overlay.yaml"):
+                (h / f).symlink_to(d / f)
+        row["fit_heldout"] = fit(h, args.variant)["training"]
     if "starts" in args.measure:
         row["starts"] = starts(d, args.variant, args.starts)
     if "tasks" in args.measure:
@@ -183,15 +194,17 @@ def _f3(x: float | None) -> str:
 
 def summary(path: Path) -> str:
     rows = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
-    out = ["| variant | arm | data | train R^2 | val R^2 | starts (train / eval instr.) | "
+    out = ["| variant | arm | data | train R^2 | held-out R^2 | val R^2 | "
+           "starts (train / eval instr.) | "
            "task success (train phrase) | seen sr1 / avg len (chains) | train s |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         st = r.get("starts")
         seen = r.get("seen")
         out.append(
             f"| {r['variant']} | {r['arm']} | {Path(r['run_dir']).name} | "
             f"{_f3(r.get('fit', {}).get('training', {}).get('r2'))} | "
+            f"{_f3(r.get('fit_heldout', {}).get('r2'))} | "
             f"{_f3(r.get('fit', {}).get('validation', {}).get('r2'))} | "
             + (f"{st['policy/train']:.2f} / {st['policy/eval']:.2f}" if st else "-") + " | "
             + (f"{r['task_success']:.3f} ({r['task_starts']})" if "task_success" in r
@@ -218,6 +231,9 @@ def main() -> None:
     p.add_argument("--work", type=Path, default=Path("experiments/work/policy_recipe"))
     p.add_argument("--out", type=Path, default=Path("experiments/results/policy_recipe.jsonl"))
     p.add_argument("--summary", type=Path)
+    p.add_argument("--heldout-run", type=Path,
+                   help="a run dir whose data are other episodes of the seen scenes (e.g. "
+                        "another base.seed): their R^2 as fit_heldout")
     args = p.parse_args()
     if args.summary:
         print(summary(args.summary))
