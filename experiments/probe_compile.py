@@ -7,11 +7,15 @@ time and ms per step (the best of 4 x 8 steps).
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from probe_timing import best_ms, print_ms  # noqa: E402
 
 from mowm.config import load_params
 from mowm.policy import Policy
@@ -48,17 +52,9 @@ def main() -> None:
     print(f"compile: {time.perf_counter() - t0:.1f} s")
     steps = {(n, k): step_fn(m, k) for n, m in (("eager", pol), ("compiled", compiled))
              for k in ("fp32", "bf16")}
-    best = {k: float("inf") for k in steps}
     for f in steps.values():
         f()
-    for _ in range(4):
-        for k, f in steps.items():
-            t1 = time.perf_counter()
-            for _ in range(8):
-                f()
-            best[k] = min(best[k], (time.perf_counter() - t1) / 8 * 1e3)
-    for (name, kind), ms in best.items():
-        print(f"{name:8s} {kind}: {ms:.1f} ms per step")
+    print_ms(best_ms(steps, rounds=4, reps=8), width=8)
 
 
 if __name__ == "__main__":

@@ -8,11 +8,15 @@ over 67 condition tokens, batch 32).
 
 from __future__ import annotations
 
-import time
+import sys
 from collections.abc import Callable
+from pathlib import Path
 
 import torch
 from torch import nn
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from probe_timing import best_ms, print_ms  # noqa: E402
 
 from mowm.policy.blocks import Decoder
 from mowm.train.precision import precision
@@ -44,17 +48,7 @@ def main() -> None:
     x, mem = torch.randn(BATCH, 16, WIDTH), torch.randn(BATCH, 67, WIDTH)
     steps = {(name, kind): step_fn(m, kind, x, mem) for name, m in models.items()
              for kind in ("fp32", "bf16")}
-    best = {k: float("inf") for k in steps}
-    for _ in range(5):
-        for k, f in steps.items():
-            for _ in range(2):
-                f()
-            t0 = time.perf_counter()
-            for _ in range(10):
-                f()
-            best[k] = min(best[k], (time.perf_counter() - t0) / 10 * 1e3)
-    for (name, kind), ms in best.items():
-        print(f"{name:30s} {kind}: {ms:.1f} ms per step")
+    print_ms(best_ms(steps, rounds=5, reps=10, warmup=2), width=30)
 
 
 if __name__ == "__main__":

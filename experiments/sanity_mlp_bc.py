@@ -5,42 +5,16 @@ demonstrations are from the privileged state.
     python experiments/sanity_mlp_bc.py <run dir>/data [hidden] [steps]
 """
 
-import json
 import sys
 import time
 
-import numpy as np
 import torch
-
-from mowm.encoders.text import load_text_embeddings
+from sanity_data import heldout_split, state_clips
 
 torch.manual_seed(0)
 torch.set_num_threads(1)
-root = sys.argv[1]
-text = load_text_embeddings(f"{root}/text/default/text_embeddings.npz")
-
-
-def load(split):
-    idx = np.load(f"{root}/clips/default/{split}/index.npz", allow_pickle=False)
-    meta = json.load(open(f"{root}/clips/default/{split}/meta.json"))
-    rows = idx["clip_frame_rows"][:, 0]
-    anns = meta["lang"]["ann"]
-    tp = text.pooled[text.rows([anns[i] for i in idx["lang_index"]])]
-    x = np.concatenate([idx["robot_obs"][rows], idx["scene_obs"][rows]], 1)
-    return (
-        torch.tensor(x, dtype=torch.float32),
-        torch.tensor(tp, dtype=torch.float32),
-        torch.tensor(idx["actions"][:, :, :], dtype=torch.float32),
-    )
-
-
-X, Tp, Y = load("training")
-n = len(X)
-perm = torch.randperm(n)
-te = perm[:1000]
-tr = perm[1000:]
-mu, sd = X[tr].mean(0), X[tr].std(0) + 1e-3
-Xn = (X - mu) / sd
+X, Tp, Y = state_clips(sys.argv[1])
+te, tr, Xn = heldout_split(X)
 H = int(sys.argv[2]) if len(sys.argv) > 2 else 512
 net = torch.nn.Sequential(
     torch.nn.Linear(Xn.shape[1] + Tp.shape[1], H),

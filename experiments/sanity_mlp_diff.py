@@ -5,35 +5,17 @@ R^2 of DDIM samples on training and 1,000 held-out training clips.
     python experiments/sanity_mlp_diff.py <run dir>/data [steps]
 """
 
-import json
 import sys
 import time
 
-import numpy as np
 import torch
 from diffusers import DDIMScheduler, DDPMScheduler
-
-from mowm.encoders.text import load_text_embeddings
+from sanity_data import heldout_split, state_clips
 
 torch.manual_seed(0)
 torch.set_num_threads(1)
-root = sys.argv[1]
-text = load_text_embeddings(f"{root}/text/default/text_embeddings.npz")
-idx = np.load(f"{root}/clips/default/training/index.npz")
-meta = json.load(open(f"{root}/clips/default/training/meta.json"))
-rows = idx["clip_frame_rows"][:, 0]
-anns = meta["lang"]["ann"]
-tp = torch.tensor(text.pooled[text.rows([anns[i] for i in idx["lang_index"]])], dtype=torch.float32)
-X = torch.tensor(
-    np.concatenate([idx["robot_obs"][rows], idx["scene_obs"][rows]], 1), dtype=torch.float32
-)
-Y = torch.tensor(idx["actions"], dtype=torch.float32)
-n = len(X)
-perm = torch.randperm(n)
-te = perm[:1000]
-tr = perm[1000:]
-mu, sd = X[tr].mean(0), X[tr].std(0) + 1e-3
-Xn = (X - mu) / sd
+X, tp, Y = state_clips(sys.argv[1])
+te, tr, Xn = heldout_split(X)
 cond = torch.cat([Xn, tp], 1)
 H = 512
 C = cond.shape[1]

@@ -230,7 +230,26 @@ def load_index(split_dir: str | os.PathLike[str]) -> tuple[dict[str, np.ndarray]
     return index, meta
 
 
-class ClipDataset(Dataset):
+class LazyFrames:
+    """Mixin of the datasets that read a clips split's frame store: :attr:`frames` memory-maps
+    ``<path>/frames.npy`` on first use, and pickling drops the map, so that each DataLoader
+    worker opens its own."""
+
+    path: Path
+    _frames: np.ndarray | None = None
+
+    @property
+    def frames(self) -> np.ndarray:
+        """The memory-mapped uint8 frame store [F, H, W, 3]."""
+        if self._frames is None:
+            self._frames = np.load(self.path / FRAMES_FILE, mmap_mode="r")
+        return self._frames
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**self.__dict__, "_frames": None}
+
+
+class ClipDataset(LazyFrames, Dataset):
     """The clips of one split; item ``i`` is a dict of
 
     ``frames`` float [T+1, 3, H, W] in [0, 1] (current frame first), ``actions`` float
@@ -251,17 +270,6 @@ class ClipDataset(Dataset):
         self.image_size = int(p["image_size"])
         self.tasks: list[str] = self.meta["lang"]["task"]
         self.anns: list[str] = self.meta["lang"]["ann"]
-        self._frames: np.ndarray | None = None  # opened lazily: one memmap per worker
-
-    @property
-    def frames(self) -> np.ndarray:
-        """The memory-mapped uint8 frame store [F, H, W, 3]."""
-        if self._frames is None:
-            self._frames = np.load(self.path / FRAMES_FILE, mmap_mode="r")
-        return self._frames
-
-    def __getstate__(self) -> dict[str, Any]:
-        return {**self.__dict__, "_frames": None}
 
     def __len__(self) -> int:
         return len(self.clips)
@@ -281,5 +289,5 @@ class ClipDataset(Dataset):
         }
 
 
-__all__ = ["ClipDataset", "ClipPlan", "build_split", "clips_dir", "load_index", "plan_clips",
-           "preprocess", "resize_image", "save_npz"]
+__all__ = ["ClipDataset", "ClipPlan", "LazyFrames", "build_split", "clips_dir", "load_index",
+           "plan_clips", "preprocess", "resize_image", "save_npz"]

@@ -100,4 +100,33 @@ def finish_model_dir(tmp: Path, final: Path, metrics: Mapping[str, Any], *,
     write_json_atomic(tmp / METRICS_FILE, metrics)
 
 
-__all__ = ["METRICS_FILE", "LastEval", "final_metrics", "finish_model_dir", "fit_stage"]
+def fit_model_dir(params: Params, section: Any, model: Any, data: Any, loss_fn: LossFn,
+                  final: Path, *, stage: str, evaluate: Callable[[nn.Module], dict[str, float]],
+                  extra: Mapping[str, Any], logged: Mapping[str, Any], track: bool = True,
+                  progress: bool = True, **trainer_kw: Any) -> tuple[TrainResult, dict[str, Any]]:
+    """Steps 3 to 5 for a stage whose model directory ``final`` holds one
+    :class:`~mowm.saved_model.SavedModel`: :func:`fit_stage` (evaluated by ``evaluate`` every
+    ``section.eval_every`` steps and at the end) into the temp dir of
+    :func:`mowm.io.atomic_dir`, the model config with ``extra``, :func:`finish_model_dir`;
+    after the rename the tracked model (with its metrics and config files). Returns the
+    trainer's result and the ``metrics.json`` written."""
+    from mowm.io import atomic_dir
+    from mowm.saved_model import CONFIG_FILE
+    from mowm.tracking import record_model
+
+    ev = LastEval(evaluate)
+    with atomic_dir(final, overwrite=True) as tmp:
+        result = fit_stage(params, section, model, data, loss_fn, tmp, stage=stage, eval_fn=ev,
+                           eval_every=section.eval_every, logged=logged, track=track,
+                           progress=progress, **trainer_kw)
+        metrics = final_metrics(ev.metrics, result)
+        model.save_config(tmp, extra)
+        finish_model_dir(tmp, final, metrics)
+    if track:
+        record_model(result.run_id, stage, params.tracking, final,
+                     (final / METRICS_FILE, final / CONFIG_FILE))
+    return result, metrics
+
+
+__all__ = ["METRICS_FILE", "LastEval", "final_metrics", "finish_model_dir", "fit_model_dir",
+           "fit_stage"]

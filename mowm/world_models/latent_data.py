@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from mowm.data.clips import FRAMES_FILE, load_index
+from mowm.data.clips import LazyFrames, load_index
 from mowm.data.safe_npy import DatasetError
 from mowm.encoders.cache import TokenCache
 from mowm.encoders.text import TextEmbeddings
@@ -86,7 +86,7 @@ class LatentClips(Dataset):
         return {k: torch.stack([it[k] for it in items]) for k in items[0]}
 
 
-class TokenFrames(Dataset):
+class TokenFrames(LazyFrames, Dataset):
     """Every frame of a split as ``tokens`` float32 [N_s, D] and ``frame`` float32 [3, H, W]
     in [0, 1]: the (input, target) pairs of the latent decoder."""
 
@@ -94,14 +94,6 @@ class TokenFrames(Dataset):
                  encoder_hash: str | None = None, grid: int | None = None) -> None:
         self.path = Path(clips_dir)
         self.cache = open_tokens(clips_dir, tokens_dir, encoder_hash=encoder_hash, grid=grid)
-        self._frames: np.ndarray | None = None
-
-    @property
-    def frames(self) -> np.ndarray:
-        """The memory-mapped uint8 frame store [F, H, W, 3]."""
-        if self._frames is None:
-            self._frames = np.load(self.path / FRAMES_FILE, mmap_mode="r")
-        return self._frames
 
     def __len__(self) -> int:
         return len(self.cache)

@@ -13,12 +13,12 @@ import torch.nn.functional as F
 from torch import nn
 from torch.utils.data import Dataset
 
-from mowm.data.clips import FRAMES_FILE, load_index
+from mowm.data.clips import LazyFrames, load_index
 from mowm.data.safe_npy import DatasetError
 from mowm.encoders.text import TextEmbeddings
 
 
-class PixelClips(Dataset):
+class PixelClips(LazyFrames, Dataset):
     """The clips of one split; item ``i`` is a dict of ``frames`` float32 [T+1, 3, H, W] in
     [0, 1] (x_0 first), ``text`` float32 [N_c, D_text] and ``text_mask`` bool [N_c] of its
     instruction. ``limit`` keeps ``limit`` clips evenly spaced over the split (every scene
@@ -41,17 +41,6 @@ class PixelClips(Dataset):
         self.text_tokens = torch.from_numpy(np.asarray(text.tokens, dtype=np.float32))
         self.text_mask = torch.from_numpy(np.asarray(text.mask, dtype=bool))
         self.T, self.image_size = int(rows.shape[1]) - 1, int(meta["params"]["image_size"])
-        self._frames: np.ndarray | None = None  # opened lazily: one memmap per worker
-
-    @property
-    def frames(self) -> np.ndarray:
-        """The memory-mapped uint8 frame store [F, H, W, 3]."""
-        if self._frames is None:
-            self._frames = np.load(self.path / FRAMES_FILE, mmap_mode="r")
-        return self._frames
-
-    def __getstate__(self) -> dict:
-        return {**self.__dict__, "_frames": None}
 
     def __len__(self) -> int:
         return len(self.pick)

@@ -24,6 +24,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from mowm.config import Params
+from mowm.world_models.clip_chunks import clip_chunks, eval_mode
 
 if TYPE_CHECKING:  # torch is imported when a stage runs, not when the CLI is built
     import torch
@@ -44,23 +45,17 @@ def evaluate(model: Any, batch: dict[str, torch.Tensor], batch_size: int = EVAL_
 
 
 def _evaluate(model: Any, batch: dict[str, torch.Tensor], batch_size: int) -> dict[str, float]:
-    was_training = model.training
-    model.eval()
-    n = len(batch["states"])
     tf = roll = copy = 0.0
     roll_t: torch.Tensor | None = None
-    for i in range(0, n, batch_size):
-        s = batch["states"][i:i + batch_size]
-        text, mask = batch["text"][i:i + batch_size], batch["text_mask"][i:i + batch_size]
-        w = len(s) / n
-        target = s[:, 1:]
-        tf += w * float((model(s[:, :-1], text, mask) - target).abs().mean())
-        err = (model.predict(s[:, 0], text, mask, steps=target.shape[1]) - target).abs()
-        roll += w * float(err.mean())
-        step_err = err.mean(dim=(0, 2, 3)) * w
-        roll_t = step_err if roll_t is None else roll_t + step_err
-        copy += w * float((s[:, :1] - target).abs().mean())
-    model.train(was_training)
+    with eval_mode(model):
+        for w, s, text, mask in clip_chunks(batch, "states", batch_size):
+            target = s[:, 1:]
+            tf += w * float((model(s[:, :-1], text, mask) - target).abs().mean())
+            err = (model.predict(s[:, 0], text, mask, steps=target.shape[1]) - target).abs()
+            roll += w * float(err.mean())
+            step_err = err.mean(dim=(0, 2, 3)) * w
+            roll_t = step_err if roll_t is None else roll_t + step_err
+            copy += w * float((s[:, :1] - target).abs().mean())
     out = {"l1": tf, "rollout_l1": roll, "copy_l1": copy,
            "rollout_gain": 1.0 - roll / copy if copy > 0 else 0.0}
     assert roll_t is not None
@@ -91,12 +86,10 @@ def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool 
     """
 
     from mowm.encoders.text import load_text_embeddings
-    from mowm.io import atomic_dir
     from mowm.paths import clips_split, model_dir, text_file, tokens_split
-    from mowm.tracking import record_model
     from mowm.train import seed_everything
-    from mowm.train.stage import LastEval, final_metrics, finish_model_dir, fit_stage
-    from mowm.world_models.latent import CONFIG_FILE, LatentWorldModel
+    from mowm.train.stage import fit_model_dir
+    from mowm.world_models.latent import LatentWorldModel
     from mowm.world_models.latent_data import LatentClips, token_stats
 
     t0 = time.perf_counter()
@@ -125,17 +118,9 @@ def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool 
               "clips": dataclasses.asdict(params.clips),
               "model": {**model.config_dict(), "parameters": n_params,
                         "train_clips": len(train), "val_clips": len(val)}}
-    ev = LastEval(lambda m: evaluate(m, val_batch))
-    with atomic_dir(final, overwrite=True) as tmp:
-        result = fit_stage(params, cfg, model, train, make_loss(), tmp, stage=STAGE, eval_fn=ev,
-                           eval_every=cfg.eval_every, logged=logged, track=track,
-                           progress=progress)
-        metrics = final_metrics(ev.metrics, result)
-        model.save_config(tmp, extra)
-        finish_model_dir(tmp, final, metrics)
-    if track:
-        record_model(result.run_id, STAGE, params.tracking, final,
-                     (final / METRICS_FILE, final / CONFIG_FILE))
+    result, metrics = fit_model_dir(params, cfg, model, train, make_loss(), final, stage=STAGE,
+                                    evaluate=lambda m: evaluate(m, val_batch), extra=extra,
+                                    logged=logged, track=track, progress=progress)
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
             "train_clips": len(train), "val_clips": len(val),
             "seconds": time.perf_counter() - t0}

@@ -29,6 +29,7 @@ from typing import Any
 import torch
 
 from mowm.config import Params
+from mowm.world_models.clip_chunks import clip_chunks, eval_mode
 
 STAGE = "train_pixel_wm"
 METRICS_FILE = "metrics.json"  # = mowm.train.stage.METRICS_FILE
@@ -48,24 +49,18 @@ def evaluate(model: Any, batch: dict[str, torch.Tensor], batch_size: int = EVAL_
              seed: int = EVAL_SEED) -> dict[str, float]:
     """One-step MSE (overall and per future step), copy-first MSE and eq. 1 loss over the clips
     of ``batch`` (``frames`` [N, T+1, 3, H, W], ``text``, ``text_mask``), seeded noise."""
-    was = model.training
-    model.eval()
     gen = torch.Generator().manual_seed(seed)
-    n = len(batch["frames"])
     one = copy = loss = 0.0
     per_t: torch.Tensor | None = None
-    for i in range(0, n, batch_size):
-        f = batch["frames"][i:i + batch_size]
-        text, mask = batch["text"][i:i + batch_size], batch["text_mask"][i:i + batch_size]
-        w = len(f) / n
-        pred = model.predict_one_step(f[:, 0], text, mask, gen)
-        err = (pred - f[:, 1:]) ** 2
-        one += w * float(err.mean())
-        t_err = err.mean(dim=(0, 2, 3, 4)) * w
-        per_t = t_err if per_t is None else per_t + t_err
-        copy += w * float(((f[:, :1] - f[:, 1:]) ** 2).mean())
-        loss += w * float(model(f, text, mask, gen))
-    model.train(was)
+    with eval_mode(model):
+        for w, f, text, mask in clip_chunks(batch, "frames", batch_size):
+            pred = model.predict_one_step(f[:, 0], text, mask, gen)
+            err = (pred - f[:, 1:]) ** 2
+            one += w * float(err.mean())
+            t_err = err.mean(dim=(0, 2, 3, 4)) * w
+            per_t = t_err if per_t is None else per_t + t_err
+            copy += w * float(((f[:, :1] - f[:, 1:]) ** 2).mean())
+            loss += w * float(model(f, text, mask, gen))
     assert per_t is not None
     out = {"onestep_mse": one, "copy_mse": copy, "loss": loss,
            "onestep_gain": 1.0 - one / copy if copy > 0 else 0.0}
@@ -99,12 +94,10 @@ def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
                    ) -> dict[str, Any]:
     """Train G on the training split, evaluate on validation, write the model directory."""
     from mowm.encoders.text import load_text_embeddings
-    from mowm.io import atomic_dir
     from mowm.paths import clips_split, model_dir, text_file
-    from mowm.tracking import record_model
     from mowm.train import seed_everything
-    from mowm.train.stage import LastEval, final_metrics, finish_model_dir, fit_stage
-    from mowm.world_models.pixel import CONFIG_FILE, PixelWorldModel
+    from mowm.train.stage import fit_model_dir
+    from mowm.world_models.pixel import PixelWorldModel
     from mowm.world_models.pixel_data import PixelClips
 
     t0 = time.perf_counter()
@@ -127,17 +120,10 @@ def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
               "model": {"parameters": n_params, "c_low": model.c_low, "grid": grid,
                         "latent": model.codec.kind, "train_clips": len(train),
                         "val_clips": len(val)}}
-    ev = LastEval(lambda m: evaluate(m, val_batch))
-    with atomic_dir(final, overwrite=True) as tmp:
-        result = fit_stage(params, cfg, model, train, make_loss(), tmp, stage=STAGE, eval_fn=ev,
-                           eval_every=cfg.eval_every, logged=logged, identity=model_spec(model),
-                           track=track, progress=progress)
-        metrics = final_metrics(ev.metrics, result)
-        model.save_config(tmp, extra)
-        finish_model_dir(tmp, final, metrics)
-    if track:
-        record_model(result.run_id, STAGE, params.tracking, final,
-                     (final / METRICS_FILE, final / CONFIG_FILE))
+    result, metrics = fit_model_dir(params, cfg, model, train, make_loss(), final, stage=STAGE,
+                                    evaluate=lambda m: evaluate(m, val_batch), extra=extra,
+                                    logged=logged, identity=model_spec(model), track=track,
+                                    progress=progress)
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
             "train_clips": len(train), "val_clips": len(val), "c_low": model.c_low,
             "seconds": time.perf_counter() - t0}

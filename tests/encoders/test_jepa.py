@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import shutil
+import sys
 from pathlib import Path
 
 import pytest
 import torch
 from safetensors.torch import load_file
 
-from mowm.config import EncoderConfig
+sys.path.insert(0, str(Path(__file__).parent))
+from tiny_encoder import tiny_encoder_config  # noqa: E402
+
 from mowm.encoders.jepa import (
     JEPA,
     ema_momentum,
@@ -21,9 +24,7 @@ from mowm.encoders.vjepa import build_config, load_encoder, to_tubelet
 from mowm.train import TrainConfig, Trainer, seed_everything
 from mowm.train.checkpoint import MODEL_FILE, list_checkpoints
 
-TINY = EncoderConfig(patch_size=8, tubelet_size=2, hidden_size=32, num_hidden_layers=2,
-                     num_attention_heads=2, pred_hidden_size=16, pred_num_hidden_layers=1,
-                     pred_num_attention_heads=2)
+TINY = tiny_encoder_config(2)
 
 
 def make_jepa(size: int = 32, **kw: float) -> JEPA:

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import pytest
 import torch
 from transformers import VJEPA2Config, VJEPA2Model
 
-from mowm.config import EncoderConfig
+sys.path.insert(0, str(Path(__file__).parent))
+from tiny_encoder import tiny_encoder_config  # noqa: E402
+
 from mowm.encoders.vjepa import (
     build_config,
     encode_frames,
@@ -19,9 +22,7 @@ from mowm.encoders.vjepa import (
     pool_grid,
 )
 
-TINY = EncoderConfig(patch_size=8, tubelet_size=2, hidden_size=32, num_hidden_layers=1,
-                     num_attention_heads=2, pred_hidden_size=16, pred_num_hidden_layers=1,
-                     pred_num_attention_heads=2)
+TINY = tiny_encoder_config(1)
 
 
 @pytest.fixture(scope="module")

@@ -11,9 +11,9 @@ import pytest
 from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).parent))
-from wm_synthetic import HASH, make_data, smoke_params  # noqa: E402
+from wm_synthetic import HASH, make_data  # noqa: E402
 
-from mowm.config import ParamsError  # noqa: E402
+from mowm.config import Params, ParamsError  # noqa: E402
 from mowm.data.safe_npy import DatasetError  # noqa: E402
 from mowm.paths import model_dir  # noqa: E402
 from mowm.world_models.latent_decoder import load_latent_decoder  # noqa: E402
@@ -23,10 +23,7 @@ from mowm.world_models.train_latent import train_latent_wm  # noqa: E402
 pytestmark = pytest.mark.usefixtures("one_thread")
 
 
-def test_stage_end_to_end(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                          mlflow_uri: str) -> None:
-    monkeypatch.chdir(tmp_path)
-    params = smoke_params(mlflow_uri)
+def test_stage_end_to_end(params: Params) -> None:
     make_data(params, n_train=24, n_val=8)
     with pytest.raises(FileNotFoundError, match="train-latent-wm"):
         train_latent_decoder(params, encoder_hash=HASH, progress=False, track=False)
@@ -55,9 +52,7 @@ def test_stage_end_to_end(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     assert "strip.png" in {a.path for a in client.list_artifacts(s["run_id"])}
 
 
-def test_refusals(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, mlflow_uri: str) -> None:
-    monkeypatch.chdir(tmp_path)
-    params = smoke_params(mlflow_uri)
+def test_refusals(params: Params) -> None:
     make_data(params, n_train=8, n_val=4, encoder_hash="old-encoder")
     train_latent_wm(params, encoder_hash=None, progress=False, track=False)
     with pytest.raises(DatasetError, match="stale token cache"):

@@ -10,9 +10,9 @@ import pytest
 import yaml
 
 sys.path.insert(0, str(Path(__file__).parent))
-from wm_synthetic import HASH, make_data, smoke_params  # noqa: E402
+from wm_synthetic import HASH, assert_resumes, make_data, stage_metrics  # noqa: E402
 
-from mowm.config import ROOT  # noqa: E402
+from mowm.config import ROOT, Params  # noqa: E402
 from mowm.data.safe_npy import DatasetError  # noqa: E402
 from mowm.paths import ckpt_dir, model_dir  # noqa: E402
 from mowm.world_models.latent import load_latent_wm  # noqa: E402
@@ -23,18 +23,11 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 METRICS = {"l1", "rollout_l1", "copy_l1", "rollout_gain", "rollout_l1_t1", "rollout_l1_t2"}
 
 
-def test_stage_end_to_end_and_resume(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                     mlflow_uri: str) -> None:
-    monkeypatch.chdir(tmp_path)
-    params = smoke_params(mlflow_uri)
+def test_stage_end_to_end_and_resume(params: Params) -> None:
     make_data(params)
     s = train_latent_wm(params, encoder_hash=HASH, progress=False)
     out = model_dir(params.latent_wm, params)
-    assert s["out"] == out and sorted(p.name for p in out.iterdir()) == [
-        "metrics.json", "model.safetensors", "model_config.json", "trainer_state.json"]
-    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]  # no temp dirs
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert METRICS <= set(metrics) and metrics["step"] == params.latent_wm.steps
+    metrics = stage_metrics(s, out, METRICS, params.latent_wm.steps)
     assert metrics["rollout_gain"] == pytest.approx(1 - metrics["rollout_l1"]
                                                     / metrics["copy_l1"])
     state = json.loads((out / "trainer_state.json").read_text())
@@ -52,17 +45,12 @@ def test_stage_end_to_end_and_resume(tmp_path: Path, monkeypatch: pytest.MonkeyP
     assert run.data.tags["mowm.model"] == str(out)
 
     # a second run resumes from the final checkpoint: same weights, same metrics, same run
-    before = (out / "model.safetensors").read_bytes()
-    again = train_latent_wm(params, encoder_hash=HASH, progress=False)
-    assert (out / "model.safetensors").read_bytes() == before
-    assert again["metrics"] == metrics and again["run_id"] == s["run_id"]
+    assert_resumes(lambda: train_latent_wm(params, encoder_hash=HASH, progress=False), out, s,
+                   metrics)
     assert (ckpt_dir(STAGE, params)).is_dir()
 
 
-def test_stale_cache_and_bad_params_are_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                mlflow_uri: str) -> None:
-    monkeypatch.chdir(tmp_path)
-    params = smoke_params(mlflow_uri)
+def test_stale_cache_and_bad_params_are_refused(params: Params) -> None:
     make_data(params, n_train=8, n_val=4)
     with pytest.raises(DatasetError, match="stale token cache"):
         train_latent_wm(params, encoder_hash="another-encoder", progress=False, track=False)
@@ -74,10 +62,8 @@ def test_stale_cache_and_bad_params_are_refused(tmp_path: Path, monkeypatch: pyt
         train_latent_wm(bad, encoder_hash=HASH, progress=False, track=False)
 
 
-def test_cli(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
-             mlflow_uri: str) -> None:
-    monkeypatch.chdir(tmp_path)
-    params = smoke_params(mlflow_uri)
+def test_cli(params: Params, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+             capsys: pytest.CaptureFixture[str]) -> None:
     make_data(params, n_train=16, n_val=4)
     overlay = tmp_path / "overlay.yaml"
     overlay.write_text(yaml.safe_dump({"tracking": {"uri": params.tracking.uri},

@@ -13,10 +13,16 @@ import torch
 import yaml
 
 sys.path.insert(0, str(Path(__file__).parent))
-from wm_synthetic import smoke_params, write_clips, write_text  # noqa: E402
+from wm_synthetic import (  # noqa: E402
+    assert_resumes,
+    smoke_params,
+    stage_metrics,
+    write_clips,
+    write_text,
+)
 
 from mowm.cli import main  # noqa: E402
-from mowm.config import ROOT  # noqa: E402
+from mowm.config import ROOT, Params  # noqa: E402
 from mowm.paths import SPLITS, ckpt_dir, clips_split, model_dir, text_file  # noqa: E402
 from mowm.world_models.pixel import load_pixel_wm  # noqa: E402
 from mowm.world_models.train_pixel import STAGE, train_pixel_wm  # noqa: E402
@@ -32,18 +38,11 @@ def make_data(params, n_train: int = 24, n_val: int = 8) -> None:
     write_text(text_file(params))
 
 
-def test_train_then_visualize(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                              mlflow_uri: str) -> None:
-    monkeypatch.chdir(tmp_path)
-    params = smoke_params(mlflow_uri)
+def test_train_then_visualize(params: Params) -> None:
     make_data(params)
     s = train_pixel_wm(params, progress=False)
     out = model_dir(params.pixel_wm, params)
-    assert s["out"] == out and sorted(p.name for p in out.iterdir()) == [
-        "metrics.json", "model.safetensors", "model_config.json", "trainer_state.json"]
-    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]  # no temp dirs
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert METRICS <= set(metrics) and metrics["step"] == params.pixel_wm.steps
+    metrics = stage_metrics(s, out, METRICS, params.pixel_wm.steps)
     assert metrics["onestep_gain"] == pytest.approx(1 - metrics["onestep_mse"]
                                                     / metrics["copy_mse"])
     model = load_pixel_wm(out)
@@ -61,10 +60,7 @@ def test_train_then_visualize(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         run.data.metrics)
 
     # resumed past the end: same weights and metrics, same run
-    before = (out / "model.safetensors").read_bytes()
-    again = train_pixel_wm(params, progress=False)
-    assert (out / "model.safetensors").read_bytes() == before
-    assert again["metrics"] == metrics and again["run_id"] == s["run_id"]
+    assert_resumes(lambda: train_pixel_wm(params, progress=False), out, s, metrics)
     other = dataclasses.replace(params, pixel_wm=dataclasses.replace(params.pixel_wm,
                                                                      scaling_factor=2.0))
     ckpts = ckpt_dir(STAGE, params)

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -34,6 +36,30 @@ def smoke_params(mlflow_uri: str) -> Params:
     (the tests chdir into a temp dir)."""
     p = load_params(ROOT / "params.yaml", ROOT / "workflow" / "params" / "smoke.yaml")
     return dataclasses.replace(p, tracking=TrackingConfig(uri=mlflow_uri, experiment="test"))
+
+
+STAGE_FILES = ["metrics.json", "model.safetensors", "model_config.json", "trainer_state.json"]
+
+
+def stage_metrics(s: dict[str, Any], out: Path, keys: set[str], steps: int) -> dict[str, Any]:
+    """The ``metrics.json`` of the stage run ``s``, after checking that it wrote exactly the
+    model files to ``out`` (no temp dirs left beside it), ``keys`` among the metrics and the
+    final ``step``."""
+    assert s["out"] == out and sorted(p.name for p in out.iterdir()) == STAGE_FILES
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]  # no temp dirs
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert keys <= set(metrics) and metrics["step"] == steps
+    return metrics
+
+
+def assert_resumes(train: Callable[[], dict[str, Any]], out: Path, s: dict[str, Any],
+                   metrics: dict[str, Any]) -> None:
+    """A second ``train()`` resumes the finished run ``s`` from its final checkpoint: the same
+    weights in ``out``, the same ``metrics``, the same tracking run."""
+    before = (out / "model.safetensors").read_bytes()
+    again = train()
+    assert (out / "model.safetensors").read_bytes() == before
+    assert again["metrics"] == metrics and again["run_id"] == s["run_id"]
 
 
 def write_clips(split_dir: Path, n_clips: int, T: int, size: int, seed: int) -> None:

@@ -134,17 +134,21 @@ class Fusion(nn.Module):
                 if x.shape[2] != self.n_tokens:
                     raise ValueError(f"fusion {self.name!r}: {k} has {x.shape[2]} tokens per "
                                      f"step, expected N_s = {self.n_tokens}")
-                if steps not in (None, x.shape[1]):
-                    raise ValueError(f"fusion {self.name!r}: phi_pixel and phi_latent have "
-                                     f"different T ({steps} and {x.shape[1]})")
-                steps = x.shape[1]
+                steps = _agreed(steps, x.shape[1], f"fusion {self.name!r}: phi_pixel and "
+                                f"phi_latent have different T ({steps} and {x.shape[1]})")
             if k == "frame" and tuple(x.shape[-2:]) != (self.image_size, self.image_size):
                 raise ValueError(f"fusion {self.name!r}: frame is {tuple(x.shape[-2:])}, "
                                  f"expected {self.image_size} x {self.image_size}")
-            if batch not in (None, x.shape[0]):
-                raise ValueError(f"fusion {self.name!r}: {k} has batch {x.shape[0]}, not "
-                                 f"{batch}")
-            batch = x.shape[0]
+            batch = _agreed(batch, x.shape[0],
+                            f"fusion {self.name!r}: {k} has batch {x.shape[0]}, not {batch}")
+
+
+def _agreed(seen: int | None, size: int, error: str) -> int:
+    """``size``, which must equal the ``seen`` size of the inputs checked before it (None: no
+    input yet); else ``ValueError(error)``."""
+    if seen not in (None, size):
+        raise ValueError(error)
+    return size
 
 
 def projection(c_in: int, dim: int) -> nn.Sequential:
