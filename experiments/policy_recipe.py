@@ -70,6 +70,8 @@ ARMS: dict[str, str] = {
                              "scene_text: true",
     "b256_lr1e-3_1500_drop0.1": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                                 "dropout: 0.1",
+    "b256_lr1e-3_1500_sn0.1": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                              "state_noise: 0.1",
 }
 FIT_CLIPS = 256
 

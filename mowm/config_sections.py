@@ -393,6 +393,8 @@ class PolicyConfig(TrainSection):
     angles: str = "raw"  # robot_obs / scene_obs Euler angles: raw | sincos (they wrap at +-pi)
     paraphrases: bool = False  # training only: each draw of a clip takes a random instruction
     # of its task from the training split (mowm.policy.data.PolicyClips)
+    state_noise: float = 0.0  # training only: Gaussian noise of this std on the standardised
+    # robot state (and the `state` variant's scene state)
     scene_relative: bool = False  # `state`: the blocks' positions relative to the TCP as inputs
     scene_text: bool = False  # `state`: the instruction as an input of the scene MLP
 
@@ -417,6 +419,8 @@ class PolicyConfig(TrainSection):
             raise ParamsError(f"policy.head: {self.head!r} is not transformer|mlp")
         if self.angles not in ("raw", "sincos"):
             raise ParamsError(f"policy.angles: {self.angles!r} is not raw|sincos")
+        if self.state_noise < 0:
+            raise ParamsError(f"policy.state_noise: {self.state_noise} must be >= 0")
         if self.text_noise < 0:
             raise ParamsError(f"policy.text_noise: {self.text_noise} must be >= 0")
         if self.execute_steps < 1:

@@ -107,6 +107,8 @@ class Policy(SavedModel):
             noise = torch.randn_like(text)
             text = text + noise * (self.cfg.text_noise / text.shape[-1] ** 0.5)
         state = self.state_norm.normalize(self.state_features(batch["robot_obs"]))
+        if self.training and self.cfg.state_noise > 0:  # an augmentation for unseen states
+            state = state + torch.randn_like(state) * self.cfg.state_noise
         return HeadCondition(tokens=tokens, state=state, text=text)
 
     def loss(self, batch: Mapping[str, Any],

@@ -188,6 +188,22 @@ def test_text_noise_only_in_training() -> None:
     assert torch.equal(_policy("state").train().condition(b).text, b["text_pooled"])
 
 
+def test_state_noise_only_in_training() -> None:
+    """policy.state_noise perturbs the standardised robot state (and the `state` variant's
+    scene tokens) while training, never at evaluation."""
+    p = _policy("state", tiny_cfg(state_noise=0.5))
+    b = _batch(p)
+    p.eval()
+    clean = p.condition(b)
+    p.train()
+    torch.manual_seed(0)
+    noisy = p.condition(b)
+    assert 0.2 < float((noisy.state - clean.state).std()) < 0.8
+    assert not torch.allclose(noisy.tokens, clean.tokens)
+    p.eval()
+    assert torch.equal(p.condition(b).state, clean.state)
+
+
 def test_policy_params_sections() -> None:
     d, s = load_params(PARAMS).policy, load_params(PARAMS, SMOKE).policy
     assert d.variants == ("concat", "cross_attn", "pixel_only", "latent_only", "none",

@@ -214,6 +214,7 @@ properties:
       head_global: {type: boolean}
       ema: {type: number, minimum: 0, exclusiveMaximum: 1}
       text_noise: {type: number, minimum: 0}
+      state_noise: {type: number, minimum: 0}
       paraphrases: {type: boolean}
       angles: {type: string, enum: [raw, sincos]}
       scene_relative: {type: boolean}

@@ -74,6 +74,8 @@ class StateFusion(Fusion):
         """[B, 24] (+ [B, 15], [B, D_text]) -> [B, 1, N_s, D]."""
         x = self.scene_norm.normalize(self._features(inputs["scene_obs"],
                                                      inputs.get("robot_obs")))
+        if self.training and self.cfg.state_noise > 0:  # policy.state_noise, as the robot's
+            x = x + torch.randn_like(x) * self.cfg.state_noise
         if self.text_in is not None:
             x = torch.cat([x, self.text_in(inputs["text_pooled"]).to(x.dtype)], dim=-1)
         x = self.mlp(x)
