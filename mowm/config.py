@@ -2,8 +2,8 @@
 
 ``load_params(*paths)`` deep-merges the YAML files left to right, validates the result against
 ``workflow/schemas/params.schema.yaml`` (unknown keys are errors) and builds the dataclasses
-of :mod:`mowm.config_sections` (re-exported here), so no raw dict travels past this module.
-It is the only YAML reader of the project.
+of :mod:`mowm.config_sections` and :mod:`mowm.config_training` (re-exported here), so no raw
+dict travels past this module. It is the only YAML reader of the project.
 """
 
 from __future__ import annotations
@@ -25,18 +25,20 @@ from mowm.config_sections import (  # noqa: F401 (re-exported)
     EvalConfig,
     EvalTasksConfig,
     FeaturesConfig,
-    LatentDecoderConfig,
-    LatentWMConfig,
     ParamsError,
-    PixelWMConfig,
-    PolicyConfig,
-    PretrainEncoderConfig,
     RolloutConfig,
     SimConfig,
     SimReportConfig,
     TextConfig,
     TokensConfig,
     TrackingConfig,
+)
+from mowm.config_training import (  # noqa: F401 (re-exported)
+    LatentDecoderConfig,
+    LatentWMConfig,
+    PixelWMConfig,
+    PolicyConfig,
+    PretrainEncoderConfig,
     TrainSection,
 )
 
