@@ -72,6 +72,9 @@ ARMS: dict[str, str] = {
                                 "dropout: 0.1",
     "b256_lr1e-3_1500_sn0.1": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                               "state_noise: 0.1",
+    "b256_lr1e-3_750": "steps: 750, batch_size: 256, lr: 0.001, warmup: 100",
+    "b256_lr1e-3_1500_wd0.5": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                              "weight_decay: 0.5",
 }
 FIT_CLIPS = 256
 
