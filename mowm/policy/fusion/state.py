@@ -12,8 +12,11 @@ variant. Two options make the MLP's job easier (both off by default):
 * ``policy.scene_text``: the instruction's pooled embedding, projected to ``TEXT_IN`` dims, is
   an input of the MLP too, so the tokens can carry the named block's pose (the colour binding)
   instead of leaving the selection to the head's attention.
- It bounds what the head, the data and the controller allow: if this row fails, the
-problem is data or control, not vision or the world models.
+
+Neither moved task success beyond the seed spread (experiments/results/policy_recipe.md,
+session 10: 0.049 and 0.098 against the default's 0.088 / 0.078). The diagnostic bounds what
+the head, the data and the controller allow: if this row fails, the problem is data or
+control, not vision or the world models.
 """
 
 from __future__ import annotations
