@@ -128,7 +128,7 @@ class EvalTasksConfig:
     # training phrase (a diagnostic that takes language generalisation out)
 
     def __post_init__(self) -> None:
-        from mowm.sim.tasks import TASK_NAMES
+        from mowm.sim.task_specs import TASK_NAMES
 
         if self.phrase not in ("eval", "train"):
             raise ParamsError(f"eval_tasks.phrase: {self.phrase!r} is not eval|train")

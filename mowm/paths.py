@@ -14,6 +14,8 @@ from mowm.config import Params, TrainSection
 
 SPLITS = ("training", "validation")  # CALVIN's split names; validation is the unseen scene
 CHECKPOINTS = Path("checkpoints")
+RESULTS = Path("results")
+POLICY_PREFIX = "mowm_"  # a trained variant V is the policy mowm_V (``mowm eval --policy``)
 
 
 def clips_split(params: Params, split: str) -> Path:
@@ -53,5 +55,29 @@ def encoder_dir(params: Params) -> Path:
     return model_dir(params.pretrain_encoder, params) / "encoder"
 
 
-__all__ = ["CHECKPOINTS", "SPLITS", "ckpt_dir", "clips_split", "encoder_dir", "model_dir",
-           "text_file", "tokens_root", "tokens_split"]
+def policy_dir(params: Params, variant: str) -> Path:
+    """``<policy.out>/<profile>/<variant>``: what ``train-policy --variant`` writes."""
+    return model_dir(params.policy, params) / variant
+
+
+def results_root(params: Params) -> Path:
+    """``results`` for the default profile, ``results/<profile>`` otherwise (the Snakefile's
+    ``RESULTS``)."""
+    profile = params.base.profile
+    return RESULTS if profile == "default" else RESULTS / profile
+
+
+def eval_dir(params: Params, policy: str, where: str) -> Path:
+    """``<results>/eval/<policy>_<where>``: a CALVIN-protocol evaluation (``mowm eval``,
+    ``mowm rollout-policy``; ``where`` a scene or ``seen``)."""
+    return results_root(params) / "eval" / f"{policy}_{where}"
+
+
+def eval_tasks_dir(params: Params, policy: str) -> Path:
+    """``<results>/eval_tasks/<policy>``: single-task success (``mowm eval-tasks``)."""
+    return results_root(params) / "eval_tasks" / policy
+
+
+__all__ = ["CHECKPOINTS", "POLICY_PREFIX", "RESULTS", "SPLITS", "ckpt_dir", "clips_split",
+           "encoder_dir", "eval_dir", "eval_tasks_dir", "model_dir", "policy_dir",
+           "results_root", "text_file", "tokens_root", "tokens_split"]

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from mowm.sim.scenes import Layout
-from mowm.sim.sequences import load_sequences, sample_sequences, save_sequences
+from mowm.sim.sequence_files import load_sequences, save_sequences
+from mowm.sim.sequences import sample_sequences
 from mowm.sim.states import scene_obs_for_state
 
 SEQUENCES_DIR = Path("results") / "sequences"

@@ -29,14 +29,10 @@ from mowm.eval.chains import SEQUENCES_DIR, Chain, get_chains
 from mowm.eval.policy import POLICIES, factory_identity, load_policies
 from mowm.eval.results import ResultsLog, atomic_write_json, summarize, summary_lines
 from mowm.eval.worker import ChainRunner, WorkerSpec, init_worker, run_chain
+from mowm.paths import eval_dir
 from mowm.provenance import sources_digest
 
 MP_CONTEXT = "spawn"
-
-
-def default_out(policy: str, scene: str) -> Path:
-    """``results/eval/<policy>_<scene>``."""
-    return Path("results") / "eval" / f"{policy}_{scene}"
 
 
 def _run_serial(spec: WorkerSpec, chains: Sequence[Chain], todo: Sequence[int]
@@ -87,7 +83,7 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
     """Evaluate ``policy`` on the CALVIN chains of ``scene``; returns the summary it writes.
 
     ``scene``, ``num_sequences`` and ``workers`` default to ``params.eval``; ``out`` to
-    :func:`default_out`. ``indices``: only these chains of the sequences file (default all;
+    :func:`mowm.paths.eval_dir`. ``indices``: only these chains of the sequences file (default all;
     the seen split spreads one file's chains over three scenes). Chains already in
     ``<out>/results.jsonl`` are not run again.
 
@@ -99,7 +95,7 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
     scene = scene or ev.scene
     num = ev.num_sequences if num_sequences is None else num_sequences
     workers = max(1, ev.workers if workers is None else workers)
-    out = Path(out) if out is not None else default_out(policy, scene)
+    out = Path(out) if out is not None else eval_dir(params, policy, scene)
     load_policies()
     factory = POLICIES.get(policy)
     seq_path, chains = get_chains(scene, num, ev.sequences_seed, ev.chain_length, sequences_dir)
@@ -156,7 +152,7 @@ def report(summary: dict[str, Any], out: Path) -> list[str]:
 def run(args: argparse.Namespace, params: Params) -> int:
     """Entry point of ``mowm eval``."""
     scene = args.scene or params.eval.scene
-    out = Path(args.out) if args.out else default_out(args.policy, scene)
+    out = Path(args.out) if args.out else eval_dir(params, args.policy, scene)
     try:
         summary = evaluate(params, args.policy, scene=scene, num_sequences=args.num_sequences,
                            workers=args.workers, out=out, progress=not args.no_progress)
@@ -183,6 +179,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: eval.workers)")
     p.add_argument("--out", default=None,
-                   help="output folder (default: results/eval/<policy>_<scene>)")
+                   help="output folder (default: results/eval/<policy>_<scene>; "
+                        "results/<profile>/eval/... for other profiles)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

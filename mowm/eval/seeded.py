@@ -134,17 +134,16 @@ def evaluate_seeds(params: Params, policy: str, out: str | Path, *, split: str =
 
 def run(args: argparse.Namespace, params: Params) -> int:
     """Entry point of ``mowm rollout-policy``."""
-    from mowm.eval.rollout import default_out
-    from mowm.policy.planner import PREFIX
+    from mowm.paths import POLICY_PREFIX, eval_dir
 
     variants = params.policy.variants
     if args.variant not in variants:
         print(f"mowm: error: --variant {args.variant!r} is not in policy.variants {variants}",
               file=sys.stderr)
         return 2
-    policy = f"{PREFIX}{args.variant}"
+    policy = f"{POLICY_PREFIX}{args.variant}"
     where = params.eval.scene if args.split == "unseen" else "seen"
-    out = Path(args.out) if args.out else default_out(policy, where)
+    out = Path(args.out) if args.out else eval_dir(params, policy, where)
     summary = evaluate_seeds(params, policy, out, split=args.split,
                              progress=not args.no_progress)
     for row in summary["seeds"]:
@@ -169,6 +168,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="unseen: eval.scene (ABC->D); seen: rollout.seen_scenes")
     p.add_argument("--out", default=None,
                    help="output folder (default: results/eval/mowm_<variant>_<eval.scene>, "
-                        "--split seen: results/eval/mowm_<variant>_seen)")
+                        "--split seen: results/eval/mowm_<variant>_seen; results/<profile>/eval/"
+                        "... for other profiles)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

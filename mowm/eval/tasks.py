@@ -35,7 +35,7 @@ from tqdm import tqdm
 from mowm.config import Params
 from mowm.eval.results import ResultsLog, atomic_write_json
 from mowm.sim.language import EVAL_ANNOTATIONS, TRAIN_ANNOTATIONS
-from mowm.sim.tasks import TASK_NAMES
+from mowm.sim.task_specs import TASK_NAMES
 
 MAX_SETUP_TRIES = 5
 SCENE_IDS = {"A": 0, "B": 1, "C": 2, "D": 3}
@@ -247,10 +247,10 @@ def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
 
 def run(args: argparse.Namespace, params: Params) -> int:
     """Entry point of ``mowm eval-tasks``."""
-    from mowm.policy.planner import PREFIX
+    from mowm.paths import POLICY_PREFIX, eval_tasks_dir
 
-    policy = args.policy or f"{PREFIX}{args.variant}"
-    out = Path(args.out) if args.out else Path("results") / "eval_tasks" / policy
+    policy = args.policy or f"{POLICY_PREFIX}{args.variant}"
+    out = Path(args.out) if args.out else eval_tasks_dir(params, policy)
     s = evaluate_tasks(params, policy, out, progress=not args.no_progress)
     for task, e in s["per_task"].items():
         print(f"{task:<28} {e['successes']:>3}/{e['starts']:<3} {e['rate']:.2f}")
@@ -271,6 +271,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument("--variant", help="a trained fusion variant (policy mowm_<variant>)")
     g.add_argument("--policy", help="a registered policy name, e.g. expert")
     p.add_argument("--out", default=None,
-                   help="output folder (default: results/eval_tasks/<policy>)")
+                   help="output folder (default: results/eval_tasks/<policy>; "
+                        "results/<profile>/eval_tasks/... for other profiles)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

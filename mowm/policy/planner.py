@@ -26,15 +26,9 @@ import torch
 
 from mowm.config import Params
 from mowm.eval.policy import POLICIES
+from mowm.paths import POLICY_PREFIX as PREFIX
+from mowm.paths import policy_dir
 from mowm.policy.fusion import FUSIONS
-
-PREFIX = "mowm_"
-
-
-def policy_dir(params: Params, variant: str) -> Any:
-    from mowm.paths import model_dir
-
-    return model_dir(params.policy, params) / variant
 
 
 def variant_needs_images(variant: str) -> bool:
@@ -122,4 +116,4 @@ def _factory(variant: str) -> Callable[[Any, Params], MoWMPlanner]:
 for _name in FUSIONS.names():
     POLICIES.register(f"{PREFIX}{_name}")(_factory(_name))
 
-__all__ = ["PREFIX", "MoWMPlanner", "policy_dir", "variant_needs_images"]
+__all__ = ["PREFIX", "MoWMPlanner", "variant_needs_images"]

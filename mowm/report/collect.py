@@ -23,6 +23,7 @@ from typing import Any
 
 from mowm.config import Params
 from mowm.eval.results import read_jsonl
+from mowm.paths import POLICY_PREFIX, eval_dir, eval_tasks_dir, policy_dir
 
 TRAINER_STATE = "trainer_state.json"  # the policy's trainer summary: holds its MLflow run id
 # Table 1's measured rows, in the paper's order of increasing fusion (names of policy.variants),
@@ -63,13 +64,6 @@ class MeasuredRow:
     run_id: str | None = None
 
 
-def results_root(params: Params) -> Path:
-    """``results`` for the default profile, ``results/<profile>`` otherwise (Snakefile's
-    ``RESULTS``)."""
-    profile = params.base.profile
-    return Path("results") if profile == "default" else Path("results") / profile
-
-
 SPLITS = ("seen", "unseen")  # the ladder: training scenes (new states, new chains), then D
 
 
@@ -77,12 +71,12 @@ def variant_results_dir(params: Params, variant: str, split: str = "unseen") -> 
     """``<results>/eval/mowm_<variant>_<eval.scene>`` (``rollout_policy``) or, for the seen
     split, ``<results>/eval/mowm_<variant>_seen`` (``rollout_policy_seen``)."""
     where = params.eval.scene if split == "unseen" else "seen"
-    return results_root(params) / "eval" / f"mowm_{variant}_{where}"
+    return eval_dir(params, f"{POLICY_PREFIX}{variant}", where)
 
 
 def tasks_results_dir(params: Params, variant: str) -> Path:
     """``<results>/eval_tasks/mowm_<variant>``: what ``eval_tasks`` writes."""
-    return results_root(params) / "eval_tasks" / f"mowm_{variant}"
+    return eval_tasks_dir(params, f"{POLICY_PREFIX}{variant}")
 
 
 def collect_tasks(params: Params, variants: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -94,11 +88,6 @@ def collect_tasks(params: Params, variants: Sequence[str]) -> dict[str, dict[str
             raise FileNotFoundError(f"{f}: missing results file (run the eval_tasks stage)")
         out[v] = _read_json(f)
     return out
-
-
-def policy_dir(params: Params, variant: str) -> Path:
-    """``<policy.out>/<profile>/<variant>``: what ``train_policy`` writes."""
-    return Path(params.policy.out) / params.base.profile / variant
 
 
 def table1_variants(params: Params) -> list[str]:
@@ -246,6 +235,6 @@ def git_commit(cwd: str | Path = ".", ignore: tuple[str | Path, ...] = ()) -> st
 
 
 __all__ = ["LABELS", "SPLITS", "TABLE1_ORDER", "MeasuredRow", "Stat", "chain_completed",
-           "collect_rows", "collect_tasks", "git_commit", "mean_std", "policy_dir",
-           "results_root", "standard_error", "summarize_variant", "table1_variants",
+           "collect_rows", "collect_tasks", "git_commit", "mean_std",
+           "standard_error", "summarize_variant", "table1_variants",
            "tasks_results_dir", "training_run_id", "variant_results_dir"]

@@ -24,7 +24,8 @@ from tqdm import tqdm
 
 from mowm.config import Params
 from mowm.sim.sequences import feasible_tasks, next_states, valid_initial_states
-from mowm.sim.tasks import TASK_NAMES, Tasks
+from mowm.sim.task_specs import TASK_NAMES
+from mowm.sim.tasks import Tasks
 
 MAX_SETUP_TRIES = 5
 

@@ -31,8 +31,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
-import json
 import math
 import sys
 import time
@@ -41,7 +39,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from torch import nn
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
@@ -70,6 +67,7 @@ from mowm.train.distributed import (
     teardown_distributed,
 )
 from mowm.train.ema import WeightAverage
+from mowm.train.fingerprint import jsonable_config, run_fingerprint, supersede
 from mowm.train.optim import TrainConfig, apply_schedule, build_optimizer
 from mowm.train.precision import precision
 
@@ -100,69 +98,6 @@ def to_device(batch: Any, device: torch.device) -> Any:
     if isinstance(batch, list | tuple):
         return type(batch)(to_device(v, device) for v in batch)
     return batch
-
-
-def _jsonable(cfg: TrainConfig) -> dict[str, Any]:
-    return json.loads(json.dumps(dataclasses.asdict(cfg)))
-
-
-def _digest(obj: Any, h: Any) -> None:
-    """Feed ``obj`` (tensors, arrays, mappings, sequences, scalars) into the hash ``h``."""
-    if torch.is_tensor(obj):
-        obj = obj.detach().cpu().contiguous().numpy()
-    if isinstance(obj, np.ndarray):
-        h.update(f"{obj.dtype}{obj.shape}".encode())
-        h.update(np.ascontiguousarray(obj).tobytes())
-    elif isinstance(obj, Mapping):
-        for k in sorted(obj, key=str):
-            h.update(str(k).encode())
-            _digest(obj[k], h)
-    elif isinstance(obj, (list, tuple)):
-        for v in obj:
-            _digest(v, h)
-    else:
-        h.update(repr(obj).encode())
-
-
-def _strip_free(obj: Any) -> Any:
-    """``obj`` without the :data:`TrainConfig.RESUME_FREE` keys of its mappings."""
-    if isinstance(obj, Mapping):
-        return {k: _strip_free(v) for k, v in obj.items() if k not in TrainConfig.RESUME_FREE}
-    return obj
-
-
-def run_fingerprint(cfg: TrainConfig, params: Mapping[str, Any], model: nn.Module,
-                    dataset: Dataset) -> str:
-    """What makes a run the same run, hashed: the optimisation settings and the stage's
-    identity (its logged params unless it names one; both without the resume-free keys), the
-    model's parameter names and shapes, and the data (its length and three samples: first,
-    middle, last). A checkpoint resumes only a run with its fingerprint."""
-    h = hashlib.sha256()
-    doc = {"train": _strip_free(_jsonable(cfg)), "params": _strip_free(params),
-           "shapes": {k: list(v.shape) for k, v in model.state_dict().items()}}
-    h.update(json.dumps(doc, sort_keys=True, default=str).encode())
-    n = len(dataset)  # type: ignore[arg-type]
-    h.update(str(n).encode())
-    for i in sorted({0, n // 2, n - 1} if n else set()):
-        _digest(dataset[i], h)
-    return h.hexdigest()[:16]
-
-
-def supersede(ckpt: Checkpoint, fingerprint: str) -> Path:
-    """Move the checkpoints of another run aside (never deleted: renamed to
-    ``<dir>.superseded-<time>``, with ``-<n>`` added when that name is taken, e.g. by a second
-    supersede in the same second) so this run starts fresh; returns where they went."""
-    src = ckpt.path.parent
-    stem = f"{src.name}.superseded-{time.strftime('%Y%m%dT%H%M%S')}"
-    dst, n = src.with_name(stem), 1
-    while dst.exists():
-        n += 1
-        dst = src.with_name(f"{stem}-{n}")
-    src.rename(dst)
-    print(f"{src}: checkpoints of another run (fingerprint {ckpt.state.get('fingerprint')}, "
-          f"this run {fingerprint}: other settings, model or data) moved to {dst}; starting "
-          "fresh", file=sys.stderr, flush=True)
-    return dst
 
 
 class Trainer:
@@ -369,7 +304,7 @@ class Trainer:
         states = gather_objects(rng_state(), info)
         path = self.ckpt_dir / f"step_{step:08d}"
         if info.is_main:
-            state = {"config": _jsonable(self.config), "stage": self.stage, "loss": loss,
+            state = {"config": jsonable_config(self.config), "stage": self.stage, "loss": loss,
                      "epoch": step // spe, "world_size": info.world_size,
                      "run_id": self._run_id, "fingerprint": self._fingerprint}
             extra = None
@@ -392,7 +327,7 @@ class Trainer:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             save_model_atomic(model, model_path)
             summary = {"stage": self.stage, "step": step, "loss": loss,
-                       "config": _jsonable(self.config), "run_id": self._run_id,
+                       "config": jsonable_config(self.config), "run_id": self._run_id,
                        "checkpoint": str(ckpt) if ckpt else None, "model": str(model_path),
                        "resumed_from_step": self._start_step}
             write_json_atomic(self.out_dir / TRAINER_FILE, summary)
@@ -405,5 +340,4 @@ class Trainer:
                            run_id=self._run_id)
 
 
-__all__ = ["EvalFn", "LossFn", "TrainConfig", "TrainResult", "Trainer",
-           "run_fingerprint", "supersede", "to_device"]
+__all__ = ["EvalFn", "LossFn", "TrainConfig", "TrainResult", "Trainer", "to_device"]

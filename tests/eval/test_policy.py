@@ -14,7 +14,7 @@ from mowm.eval.policy import (
     instruction_to_task,
 )
 from mowm.sim.language import EVAL_ANNOTATIONS, TRAIN_ANNOTATIONS
-from mowm.sim.tasks import TASK_NAMES
+from mowm.sim.task_specs import TASK_NAMES
 
 
 def test_every_instruction_maps_to_its_task() -> None:

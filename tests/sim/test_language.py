@@ -13,7 +13,7 @@ from mowm.sim.language import (
     eval_annotation,
     train_annotation,
 )
-from mowm.sim.tasks import TASK_NAMES
+from mowm.sim.task_specs import TASK_NAMES
 
 
 def test_all_tasks_covered() -> None:

@@ -43,7 +43,7 @@ def test_unreachable_within_depth() -> None:
 
 
 def test_every_task_reachable_from_some_initial_state() -> None:
-    from mowm.sim.tasks import TASK_NAMES
+    from mowm.sim.task_specs import TASK_NAMES
 
     states = valid_initial_states()[::16]
     for task in TASK_NAMES:

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from mowm.sim.tasks import TASK_FAMILIES, TASK_NAMES, TASK_SPECS, Tasks, task_family
+from mowm.sim.task_specs import TASK_FAMILIES, TASK_NAMES, TASK_SPECS, task_family
+from mowm.sim.tasks import Tasks
 
 ROBOT, TABLE = 1, 2
 UIDS = {"block_red": 3, "block_blue": 4, "block_pink": 5}
