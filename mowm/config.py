@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -104,6 +105,26 @@ def _validate(raw: dict, where: str) -> None:
         raise ParamsError(f"{where}: key {key!r}: {e.message}")
 
 
+def _int_types(t: Any) -> tuple[bool, bool]:
+    """Whether the type ``t`` is an int (``int``, ``int | None``) and whether it is a tuple of
+    ints (``tuple[int, ...]``, optionally ``| None``)."""
+    args = typing.get_args(t) if typing.get_origin(t) in (typing.Union, types.UnionType) else (t,)
+    scalar = int in args
+    seq = any(typing.get_origin(a) is tuple and set(typing.get_args(a)) <= {int, Ellipsis}
+              for a in args)
+    return scalar, seq
+
+
+def _check_integral(key: str, v: Any, t: Any) -> None:
+    """JSON Schema counts 4.0 as an integer; a dataclass int field does not take it."""
+    scalar, seq = _int_types(t)
+    bad = (scalar and isinstance(v, float)) or (
+        seq and isinstance(v, list | tuple) and any(isinstance(x, float) for x in v))
+    if bad:
+        raise ParamsError(f"key {key!r}: {v!r} must be an integer (write it without a decimal "
+                          "point)")
+
+
 def _build(cls: type, raw: dict, prefix: str) -> Any:
     hints = typing.get_type_hints(cls)
     kwargs = {}
@@ -112,6 +133,7 @@ def _build(cls: type, raw: dict, prefix: str) -> Any:
             continue
         v = raw[f.name]
         t = hints[f.name]
+        _check_integral(f"{prefix}{f.name}", v, t)
         if dataclasses.is_dataclass(t):
             v = _build(t, v, f"{prefix}{f.name}.")
         elif typing.get_origin(t) is tuple or (

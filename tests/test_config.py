@@ -160,3 +160,15 @@ def test_cli_exit_status_subprocess(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "mowm.cli", "eval", "--params", str(missing)],
                           capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.returncode == 2 and "absent.yaml" in proc.stderr
+
+
+@pytest.mark.parametrize("text, key", [
+    ("policy: {batch_size: 4.0}\n", "policy.batch_size"),
+    ("rollout: {seeds: [0, 1.0]}\n", "rollout.seeds"),
+    ("eval: {ep_len: 360.0}\n", "eval.ep_len"),
+])
+def test_integral_params_refuse_floats(tmp_path: Path, text: str, key: str) -> None:
+    bad = _yaml(tmp_path, text)
+    with pytest.raises(ParamsError, match="must be an integer") as e:
+        load_params(PARAMS, bad)
+    assert key in str(e.value) and str(bad) in str(e.value)

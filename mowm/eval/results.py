@@ -17,7 +17,10 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-HEADER_KEYS = ("policy", "scene", "sequences", "ep_len", "chain_length", "code")
+HEADER_KEYS = ("policy", "scene", "sequences", "ep_len", "chain_length", "code", "model")
+"""What makes two evaluations the same run: a results.jsonl resumes only under an equal header
+(``model``: the trained policy's identity, so a retrained policy never resumes the old chains;
+None for the expert)."""
 FILE_MODE = 0o644  # mkstemp's files are 0600
 
 

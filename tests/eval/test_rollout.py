@@ -111,7 +111,8 @@ def test_mismatched_metadata_is_refused(tmp_path: Path) -> None:
         log.append(_chain(0))
     before = path.read_text()
     for key, value in (("policy", "mowm"), ("ep_len", 360), ("sequences", "other.json"),
-                       ("scene", "A"), ("code", "fedcba9876543210")):
+                       ("scene", "A"), ("code", "fedcba9876543210"),
+                       ("model", "retrained0123456")):
         with pytest.raises(ResultsMismatch, match=key):
             ResultsLog(path, {**HEADER, key: value})
     assert path.read_text() == before
