@@ -8,7 +8,9 @@ next run with the same pid, or :func:`remove_stale`, clears away.
 * :func:`save_model_atomic`: a module's weights as safetensors (fsynced before the rename);
 * :func:`atomic_dir`: a directory built in a temp sibling and renamed into place;
 * :func:`replace_dir` / :func:`remove_stale`: the same by hand, for stages that build the
-  temp directory themselves and sweep up what killed runs of other pids left.
+  temp directory themselves and sweep up what killed runs of other pids left;
+* :func:`hold_lock`: an exclusive lock file naming its holder, so a second run on the same
+  output fails at once instead of clobbering the first.
 
 torch is imported only by :func:`save_model_atomic`, so the CLI can import this module.
 """
@@ -16,13 +18,14 @@ torch is imported only by :func:`save_model_atomic`, so the CLI can import this 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import os
 import re
 import shutil
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import torch
@@ -147,5 +150,33 @@ def remove_stale(final: Path) -> None:
             shutil.rmtree(p, ignore_errors=True)
 
 
-__all__ = ["atomic_dir", "fsync", "pid_alive", "remove_stale", "replace_dir",
-           "save_model_atomic", "temp_sibling", "write_json_atomic"]
+class LockHeld(ValueError):
+    """Another live process holds the lock."""
+
+
+def hold_lock(path: Path, what: str) -> IO[str]:
+    """Take an exclusive, non-blocking ``flock`` on ``path`` (created with its parents) and
+    write this pid into it; the lock lasts until the returned file is closed or the process
+    ends (a killed holder never leaves a stale lock).
+
+    Raises:
+        LockHeld: ``"<what> (pid <holder> holds <path>)"`` when another process holds it.
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fh = open(path, "a+", encoding="utf-8")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.seek(0)
+        holder = fh.read().strip() or "?"
+        fh.close()
+        raise LockHeld(f"{what} (pid {holder} holds {path})") from None
+    fh.seek(0)
+    fh.truncate()
+    fh.write(f"{os.getpid()}\n")
+    fh.flush()
+    return fh
+
+
+__all__ = ["LockHeld", "atomic_dir", "fsync", "hold_lock", "pid_alive", "remove_stale",
+           "replace_dir", "save_model_atomic", "temp_sibling", "write_json_atomic"]

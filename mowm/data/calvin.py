@@ -75,7 +75,7 @@ def check_frame(arrays: Mapping[str, np.ndarray], path: str | os.PathLike[str],
     """Check a frame's schema; ``present`` lists the keys stored (default: ``arrays``).
 
     Required keys must be present; known keys among ``arrays`` must have the
-    CALVIN shape/dtype; unknown extra keys are tolerated.
+    CALVIN shape/dtype and (vectors) finite values; unknown extra keys are tolerated.
     """
     names = set(arrays if present is None else present)
     missing = [k for k in REQUIRED_KEYS if k not in names]
@@ -86,6 +86,10 @@ def check_frame(arrays: Mapping[str, np.ndarray], path: str | os.PathLike[str],
             if arr.shape != VECTOR_SHAPES[key] or arr.dtype.kind != "f":
                 raise DatasetError(path, f"{key} has {arr.dtype}{arr.shape}, "
                                          f"expected float {VECTOR_SHAPES[key]}")
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:
+                raise DatasetError(path, f"{key} has {bad.size} non-finite value(s) (first at "
+                                         f"index {int(bad[0])}: {arr.flat[bad[0]]})")
         elif key in IMAGE_KEYS and (arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8):
             raise DatasetError(path, f"{key} has {arr.dtype}{arr.shape}, expected uint8 (H,W,3)")
 

@@ -9,13 +9,14 @@ that truncated line is dropped, and a header that differs from the current run i
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
+
+from mowm.io import hold_lock
 
 HEADER_KEYS = ("policy", "scene", "sequences", "ep_len", "chain_length", "code", "model")
 """What makes two evaluations the same run: a results.jsonl resumes only under an equal header
@@ -95,12 +96,8 @@ class ResultsLog:
 
     def _open(self) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._lock = open(self.path.parent / f".{self.path.name}.lock", "w")
-        try:
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self._lock.close()
-            raise ValueError(f"{self.path}: another evaluation is writing it") from None
+        self._lock = hold_lock(self.path.parent / f".{self.path.name}.lock",
+                               f"{self.path}: another evaluation is writing it")
         records: list[dict] = []
         rewrite = True
         if self.path.is_file():

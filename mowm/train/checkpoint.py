@@ -31,7 +31,7 @@ import torch
 from safetensors.torch import load_file, load_model, save_file, save_model
 
 from mowm.io import fsync as _fsync
-from mowm.io import save_model_atomic, write_json_atomic
+from mowm.io import pid_alive, save_model_atomic, write_json_atomic
 
 MODEL_FILE = "model.safetensors"
 STATE_FILE = "state.safetensors"
@@ -169,19 +169,40 @@ def list_checkpoints(ckpt_dir: Path) -> list[Path]:
     return sorted(found, key=lambda p: p.name)
 
 
+def sweep_temp(ckpt_dir: Path) -> None:
+    """Remove the leftovers of killed checkpoint writes: ``.step_*.tmp-<pid>`` of this process
+    or of a pid that is gone (a live process's write in progress is never touched)."""
+    if not ckpt_dir.is_dir():
+        return
+    for p in ckpt_dir.glob(".step_*.tmp-*"):
+        pid = p.name.rsplit("-", 1)[-1]
+        if pid.isdigit() and (int(pid) == os.getpid() or not pid_alive(int(pid))):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def read_checkpoint(path: Path) -> Checkpoint:
+    """The checkpoint in ``path`` with its trainer state.
+
+    Raises:
+        ValueError: naming the file, when the trainer state is not readable JSON of this
+            format.
+    """
+    f = path / TRAINER_FILE
+    try:
+        state = json.loads(f.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{f}: unreadable trainer state ({type(e).__name__}: {e})") from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        got = state.get("format") if isinstance(state, dict) else type(state).__name__
+        raise ValueError(f"{f}: format {got!r} is not {FORMAT}")
+    return Checkpoint(path, state)
+
+
 def latest_checkpoint(ckpt_dir: Path) -> Checkpoint | None:
     """The newest complete checkpoint, or None; removes leftovers of killed writes."""
-    if ckpt_dir.is_dir():
-        for p in ckpt_dir.glob(".step_*.tmp-*"):
-            shutil.rmtree(p, ignore_errors=True)
+    sweep_temp(ckpt_dir)
     found = list_checkpoints(ckpt_dir)
-    if not found:
-        return None
-    state = json.loads((found[-1] / TRAINER_FILE).read_text())
-    if state.get("format") != FORMAT:
-        raise ValueError(f"{found[-1] / TRAINER_FILE}: format {state.get('format')!r} is not "
-                         f"{FORMAT}")
-    return Checkpoint(found[-1], state)
+    return read_checkpoint(found[-1]) if found else None
 
 
 def load_checkpoint(ckpt: Checkpoint, model: torch.nn.Module, optimizer: torch.optim.Optimizer,

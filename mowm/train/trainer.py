@@ -30,6 +30,7 @@ checkpoints to ``ckpt_dir`` (default ``<out_dir>/checkpoints``).
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import math
 import sys
@@ -40,23 +41,27 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from safetensors import SafetensorError
 from torch import nn
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 from tqdm import tqdm
 
+from mowm.io import hold_lock
 from mowm.tracking import DEFAULT_EXPERIMENT, Tracker
 from mowm.train.checkpoint import (
     MODEL_FILE,
     TRAINER_FILE,
     Checkpoint,
     checkpoint_tensors,
-    latest_checkpoint,
+    list_checkpoints,
     load_checkpoint,
+    read_checkpoint,
     rng_state,
     save_checkpoint,
     save_model_atomic,
     seed_everything,
     set_rng_state,
+    sweep_temp,
     write_json_atomic,
 )
 from mowm.train.distributed import (
@@ -161,9 +166,15 @@ class Trainer:
     def fit(self) -> TrainResult:
         """Train to ``config.steps`` (resuming from the newest checkpoint); see the module."""
         info = setup_distributed()
+        lock = None
         try:
+            if info.is_main:  # one run per output: a second one fails here, naming the holder
+                lock = hold_lock(self.ckpt_dir.with_name(f".{self.ckpt_dir.name}.lock"),
+                                 f"{self.stage}: another run is training into {self.ckpt_dir}")
             return self._fit(info)
         finally:
+            if lock is not None:
+                lock.close()
             teardown_distributed(info)
 
     def _fit(self, info: DistInfo) -> TrainResult:
@@ -174,20 +185,10 @@ class Trainer:
         self._ema = WeightAverage(model, cfg.ema) if cfg.ema > 0 else None
         self._fingerprint = run_fingerprint(cfg, self.identity, model, self.dataset)
         seed_everything(cfg.seed + info.rank)  # as if no sample had been read
-        ckpt = latest_checkpoint(self.ckpt_dir)
-        if ckpt is not None and ckpt.state.get("fingerprint") != self._fingerprint:
-            if info.is_main:
-                supersede(ckpt, self._fingerprint)
-            barrier(info)
-            ckpt = None
+        ckpt = self._resume(model, optimizer, info)
         step, run_id, loss = 0, None, math.nan
         if ckpt is not None:
-            if not load_checkpoint(ckpt, model, optimizer, info.rank, info.world_size):
-                seed_everything(cfg.seed + info.rank + 7919 * ckpt.step)  # other world size
             step, run_id = ckpt.step, ckpt.state.get("run_id")
-            if self._ema is not None:
-                self._ema.load_state_tensors(checkpoint_tensors(ckpt),
-                                             int(ckpt.state.get("ema_steps", step)))
             loss = float(ckpt.state.get("loss", math.nan))
             if info.rank == 0:
                 print(f"resuming from {ckpt.path} (step {step} of {cfg.steps})",
@@ -209,6 +210,51 @@ class Trainer:
                 tracker.finish("KILLED" if isinstance(e, KeyboardInterrupt) else "FAILED")
             raise
         return result
+
+    def _resume(self, model: nn.Module, optimizer: torch.optim.Optimizer,
+                info: DistInfo) -> Checkpoint | None:
+        """Load the newest checkpoint of this run that loads (weights, optimiser, RNG, EMA) and
+        return it; None to start fresh. A checkpoint that does not load (truncated or corrupt
+        files) is skipped with a message naming it and the cause, and the next older one is
+        tried; checkpoints of another run (other fingerprint) are moved aside."""
+        cfg = self.config
+        sweep_temp(self.ckpt_dir)
+        found = list_checkpoints(self.ckpt_dir)
+        if not found:
+            return None
+        fresh_model = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        fresh_optim = copy.deepcopy(optimizer.state_dict())
+        for n, path in enumerate(reversed(found)):
+            try:
+                ckpt = read_checkpoint(path)
+                if ckpt.state.get("fingerprint") != self._fingerprint:
+                    if n == 0:  # the newest one belongs to another run: all of them do
+                        if info.is_main:
+                            supersede(ckpt, self._fingerprint)
+                        barrier(info)
+                        return None
+                    raise ValueError(f"fingerprint {ckpt.state.get('fingerprint')} is another "
+                                     "run's")
+                if not load_checkpoint(ckpt, model, optimizer, info.rank, info.world_size):
+                    seed_everything(cfg.seed + info.rank + 7919 * ckpt.step)  # other world size
+                if self._ema is not None:
+                    self._ema.load_state_tensors(checkpoint_tensors(ckpt),
+                                                 int(ckpt.state.get("ema_steps", ckpt.step)))
+                return ckpt
+            except (OSError, RuntimeError, ValueError, KeyError, TypeError,
+                    SafetensorError) as e:
+                if info.rank == 0:
+                    print(f"{path}: skipped, it does not load ({type(e).__name__}: {e}); "
+                          "trying the previous checkpoint", file=sys.stderr, flush=True)
+                model.load_state_dict(fresh_model)
+                optimizer.load_state_dict(fresh_optim)
+                if self._ema is not None:
+                    self._ema = WeightAverage(model, cfg.ema)
+        if info.rank == 0:
+            print(f"{self.ckpt_dir}: no checkpoint loads; starting fresh", file=sys.stderr,
+                  flush=True)
+        seed_everything(cfg.seed + info.rank)
+        return None
 
     def _open_tracker(self, run_id: str | None, info: DistInfo,
                       resumed_from: Checkpoint | None) -> Tracker | None:

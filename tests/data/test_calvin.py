@@ -221,6 +221,19 @@ def test_wrong_robot_obs_shape(root: Path, tmp_path: Path) -> None:
         w.write_frame(0, **frame)
 
 
+@pytest.mark.parametrize("key, bad", [("actions", np.nan), ("robot_obs", np.inf),
+                                      ("scene_obs", -np.inf), ("rel_actions", np.nan)])
+def test_non_finite_values_refused(root: Path, tmp_path: Path, key: str, bad: float) -> None:
+    frame = make_frame(np.random.default_rng(0))
+    frame[key] = frame[key].copy()
+    frame[key][3] = bad
+    np.savez(root / "training" / "episode_0000002.npz", **frame)
+    with pytest.raises(DatasetError, match=f"episode_0000002.npz.*{key}.*non-finite.*index 3"):
+        CalvinSplit(root / "training").frame(2)
+    with pytest.raises(DatasetError, match=key), CalvinWriter(tmp_path / "w") as w:
+        w.write_frame(0, **frame)
+
+
 def test_missing_required_key(root: Path) -> None:
     frame = make_frame(np.random.default_rng(0))
     del frame["rel_actions"]

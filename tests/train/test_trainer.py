@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import random
+import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +17,7 @@ import torch
 from safetensors.torch import load_file
 from torch import nn
 
+from mowm.io import LockHeld, hold_lock
 from mowm.train import TrainConfig, Trainer, seed_everything
 from mowm.train.checkpoint import (
     MODEL_FILE,
@@ -82,10 +85,19 @@ def test_checkpoint_round_trip(tmp_path: Path) -> None:
     state = rng_state()
     expected = (torch.rand(3), np.random.rand(), random.random())
     path = save_checkpoint(tmp_path, 1, model, opt, [state], {"config": {}, "loss": 0.5})
-    (tmp_path / ".step_00000002.tmp-99").mkdir()  # a killed write
-    ckpt = latest_checkpoint(tmp_path)
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / f".step_00000002.tmp-{dead.pid}").mkdir()  # a killed write
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        (tmp_path / f".step_00000003.tmp-{live.pid}").mkdir()  # another run writing now
+        ckpt = latest_checkpoint(tmp_path)
+        assert (tmp_path / f".step_00000003.tmp-{live.pid}").is_dir()  # never its files
+    finally:
+        live.kill()
+        live.wait()
     assert ckpt is not None and ckpt.path == path and ckpt.step == 1
-    assert not (tmp_path / ".step_00000002.tmp-99").exists()
+    assert not (tmp_path / f".step_00000002.tmp-{dead.pid}").exists()
     seed_everything(2)
     model2 = make_model()
     opt2 = build_optimizer(model2, config(4, 1))
@@ -129,6 +141,44 @@ def test_fit_writes_model_and_prunes_checkpoints(tmp_path: Path,
     fit(tmp_path, steps=8, ckpt_every=3)
     fit(tmp_path, cfg=TrainConfig(steps=8, batch_size=8, lr=1e-3))
     assert len(list(tmp_path.glob("checkpoints.superseded-*"))) == 3
+
+
+def _weights(out: Path) -> dict[str, torch.Tensor]:
+    return load_file(str(out / MODEL_FILE))
+
+
+def test_resume_skips_checkpoints_that_do_not_load(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture) -> None:
+    fit(tmp_path / "ref", steps=8, ckpt_every=3)
+    out = tmp_path / "run"
+    fit(out, steps=8, ckpt_every=3)  # checkpoints 6 and 8
+    newest = out / "checkpoints" / "step_00000008" / MODEL_FILE
+    newest.write_bytes(newest.read_bytes()[:100])  # truncated
+    capsys.readouterr()
+    fit(out, steps=8, ckpt_every=3)
+    err = capsys.readouterr().err
+    assert "step_00000008: skipped, it does not load" in err and "step_00000006 (step 6" in err
+    ref = _weights(tmp_path / "ref")
+    assert all(torch.equal(v, ref[k]) for k, v in _weights(out).items())
+    # nothing loads (the state files of both are garbage): a fresh start, the same weights
+    for p in list_checkpoints(out / "checkpoints"):
+        (p / TRAINER_FILE).write_text("{not json")
+    fit(out, steps=8, ckpt_every=3)
+    assert "no checkpoint loads; starting fresh" in capsys.readouterr().err
+    assert all(torch.equal(v, ref[k]) for k, v in _weights(out).items())
+
+
+def test_second_run_on_the_same_output_fails_at_once(tmp_path: Path) -> None:
+    held = hold_lock(tmp_path / ".checkpoints.lock", "another test run")
+    try:
+        with pytest.raises(LockHeld, match=rf"unit: another run is training into .*pid "
+                                           rf"{os.getpid()}"):
+            fit(tmp_path)
+        assert not (tmp_path / MODEL_FILE).exists()
+    finally:
+        held.close()
+    fit(tmp_path)  # released: it trains
+    assert (tmp_path / MODEL_FILE).is_file()
 
 
 def test_eval_does_not_change_training(tmp_path: Path) -> None:
