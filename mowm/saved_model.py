@@ -14,6 +14,9 @@ and what to call it in messages, implements :meth:`~SavedModel.config_dict` and
 :meth:`~SavedModel.from_config`, and gets :meth:`~SavedModel.save_pretrained`,
 :meth:`~SavedModel.save_config`, :meth:`~SavedModel.read_config` (the checked config) and
 :meth:`~SavedModel.from_pretrained` (config, then weights, then ``extra``; eval mode).
+Every load error is a ``ValueError`` (``FileNotFoundError`` for a missing file) that names the
+file and says the cause in a sentence: a truncated or foreign ``model.safetensors``, a config
+that is not JSON, not an object, of another format or that does not build the model.
 """
 
 from __future__ import annotations
@@ -86,7 +89,13 @@ class SavedModel(nn.Module):
         f = Path(path) / CONFIG_FILE
         if not f.is_file():
             raise FileNotFoundError(f"{f}: no {cls.saved_name} here (run `{cls.saved_by}`)")
-        cfg = json.loads(f.read_text())
+        try:
+            cfg = json.loads(f.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise ValueError(f"{f}: not a readable {cls.saved_name} config ({e})") from None
+        if not isinstance(cfg, dict):
+            raise ValueError(f"{f}: a {cls.saved_name} config is a JSON object, not "
+                             f"{type(cfg).__name__}")
         if cfg.get("format") != cls.saved_format:
             raise ValueError(f"{f}: format {cfg.get('format')!r} is not {cls.saved_format}")
         return cfg
@@ -99,18 +108,46 @@ class SavedModel(nn.Module):
             raise FileNotFoundError(f"{weights}: missing weights of the {cls.saved_name}")
         return weights
 
+    @classmethod
+    def read_weights(cls, path: str | os.PathLike[str], device: str | torch.device
+                     ) -> dict[str, torch.Tensor]:
+        """The tensors of ``<path>/model.safetensors`` (for a model that maps old keys)."""
+        from safetensors import SafetensorError
+        from safetensors.torch import load_file
+
+        weights = cls.weights_file(path)
+        try:
+            return load_file(str(weights), device=str(device))
+        except (SafetensorError, OSError) as e:
+            raise ValueError(f"{weights}: unreadable weights of the {cls.saved_name}, "
+                             f"truncated or not safetensors ({e})") from None
+
     def load_weights(self, path: str | os.PathLike[str], device: str | torch.device) -> None:
         """Load ``<path>/model.safetensors`` into the model (strict)."""
+        from safetensors import SafetensorError
         from safetensors.torch import load_model
 
-        load_model(self, str(self.weights_file(path)), strict=True, device=str(device))
+        weights = self.weights_file(path)
+        try:
+            load_model(self, str(weights), strict=True, device=str(device))
+        except (SafetensorError, OSError) as e:
+            raise ValueError(f"{weights}: unreadable weights of the {self.saved_name}, "
+                             f"truncated or not safetensors ({e})") from None
+        except RuntimeError as e:  # missing / unexpected keys, other shapes
+            first = str(e).strip().splitlines()[0][:300]
+            raise ValueError(f"{weights}: weights of another {self.saved_name} than its "
+                             f"model_config.json describes ({first})") from None
 
     @classmethod
     def from_pretrained(cls, path: str | os.PathLike[str], device: str | torch.device = "cpu"
                         ) -> Self:
         """Rebuild a saved model (eval mode); ``model.extra`` holds the saved ``extra``."""
         cfg = cls.read_config(path)
-        model = cls.from_config(cfg)
+        try:
+            model = cls.from_config(cfg)
+        except (KeyError, TypeError, AttributeError, ValueError) as e:
+            raise ValueError(f"{Path(path) / CONFIG_FILE}: does not describe a "
+                             f"{cls.saved_name} ({type(e).__name__}: {e})") from None
         model.load_weights(path, device)
         model.extra = dict(cfg.get("extra", {}))
         return model.to(device).eval()

@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors.torch import load_file
 
 from mowm.config import PolicyConfig
 from mowm.policy.fusion import FUSIONS, build_fusion
@@ -152,15 +151,16 @@ class Policy(SavedModel):
         """Load ``<path>/model.safetensors`` (strict), also as saved before
         :mod:`mowm.policy.denoisers` (``head.*`` then, ``head.net.*`` now)."""
         weights = self.weights_file(path)
-        state = load_file(str(weights), device=str(device))
+        state = self.read_weights(path, device)
         if not any(k.startswith("head.net.") for k in state):  # saved before the denoisers
             state = {f"head.net.{k[5:]}" if k.startswith("head.") else k: v
                      for k, v in state.items()}
         try:
             self.load_state_dict(state, strict=True)
         except RuntimeError as e:
-            raise ValueError(f"{weights}: weights do not fit {Path(path) / CONFIG_FILE}: {e}"
-                             ) from None
+            first = str(e).strip().splitlines()[0][:300]
+            raise ValueError(f"{weights}: weights do not fit {Path(path) / CONFIG_FILE} (another "
+                             f"variant or size: {first})") from None
 
 
 def save_policy(model: Policy, out_dir: str | os.PathLike[str],

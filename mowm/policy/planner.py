@@ -102,9 +102,13 @@ def _factory(variant: str) -> Callable[[Any, Params], MoWMPlanner]:
         return MoWMPlanner(env, params, variant)
 
     def identity(params: Params) -> str:
-        """What decides a chain besides the code: the trained policy's files."""
+        """What decides a chain besides the code: the trained policy's files. The policy is
+        loaded once here, so a broken one fails with its file named before any results file
+        is opened."""
+        from mowm.policy import load_policy
         from mowm.policy.features import model_hash
 
+        load_policy(policy_dir(params, variant), "cpu")
         return model_hash(policy_dir(params, variant))
 
     make.needs_images = variant_needs_images(variant)  # type: ignore[attr-defined]

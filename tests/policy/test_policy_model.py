@@ -152,6 +152,33 @@ def test_weights_saved_before_the_denoiser_registry_load(tmp_path: Path) -> None
         load_policy(tmp_path / "new")
 
 
+@pytest.mark.parametrize("breakage, match", [
+    ("truncate", r"model\.safetensors: unreadable weights of the policy, truncated"),
+    ("config_json", r"model_config\.json: not a readable policy config"),
+    ("config_list", r"model_config\.json: a policy config is a JSON object, not list"),
+    ("config_keys", r"model_config\.json: does not describe a policy"),
+    ("other_variant", r"model\.safetensors: weights do not fit .*another variant or size"),
+])
+def test_broken_saved_policy_is_one_error_naming_the_file(tmp_path: Path, breakage: str,
+                                                          match: str) -> None:
+    save_policy(_policy("concat").eval(), tmp_path / "p")
+    save_policy(_policy("none").eval(), tmp_path / "other")
+    weights, config = tmp_path / "p" / "model.safetensors", tmp_path / "p" / CONFIG_FILE
+    if breakage == "truncate":
+        weights.write_bytes(weights.read_bytes()[:200])
+    elif breakage == "config_json":
+        config.write_text("{format: ")
+    elif breakage == "config_list":
+        config.write_text("[1, 2]")
+    elif breakage == "config_keys":
+        cfg = json.loads(config.read_text())
+        config.write_text(json.dumps({"format": cfg["format"], "extra": {}}))
+    else:
+        weights.write_bytes((tmp_path / "other" / "model.safetensors").read_bytes())
+    with pytest.raises(ValueError, match=match):
+        load_policy(tmp_path / "p")
+
+
 def test_sincos_angles_make_wrapped_poses_close() -> None:
     """policy.angles: sincos: two states whose TCP roll is +pi - e and -pi + e (the same pose)
     give the head nearly the same state; raw angles give it opposite entries."""
