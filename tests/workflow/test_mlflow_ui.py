@@ -17,10 +17,12 @@ React app rendered from the server's data can match.
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 from typing import Any
 
+import pytest
 from mlflow_ui_helpers import (
     CHROMIUM,
     HOST,
@@ -99,9 +101,20 @@ def check_run_page(base: str, exp_id: str, run: dict[str, Any]) -> None:
     assert not missing, f"{url} does not show {missing}; its text:\n{text[:3000]}"
 
 
+def require_chromium() -> None:
+    """Chromium is a system program the README's pip install does not bring: without it the
+    test skips with the install command, except under CI (``CI`` set), where it fails, so CI
+    never skips it silently (.ci/run installs it)."""
+    if shutil.which(CHROMIUM):
+        return
+    if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+        raise AssertionError(f"{INSTALL_HINT} (CI: a missing browser is a failure)")
+    pytest.skip(INSTALL_HINT)
+
+
 def check_ui(wf: Path, params: Params, log: Path) -> None:
     """Serve ``<wf>/mlflow.db`` with ``mowm ui`` and check it over REST and in Chromium."""
-    assert shutil.which(CHROMIUM), INSTALL_HINT
+    require_chromium()
     port = free_port()
     base = f"http://{HOST}:{port}"
     proc = start_server(wf, port, log)
