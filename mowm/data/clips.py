@@ -154,10 +154,11 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
         if is_frame[i]:
             img = f["rgb_static"]
             if source_shape is None:
-                source_shape = list(img.shape)
-            elif list(img.shape) != source_shape:
+                source_shape, source_file = list(img.shape), split.frame_path(int(fid))
+            elif list(img.shape) != source_shape:  # either one may be the odd one: name both
                 raise DatasetError(split.frame_path(int(fid)), f"rgb_static {img.shape} differs "
-                                                               f"from {tuple(source_shape)}")
+                                   f"from {tuple(source_shape)} of {source_file.name}, the "
+                                   "first frame read; the frames of a split share one size")
             store[r] = resize_image(img, size)
             robot_obs[r], scene_obs[r] = f["robot_obs"], f["scene_obs"]
             r += 1

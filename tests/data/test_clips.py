@@ -120,6 +120,18 @@ def test_no_clip_fits_is_an_error(dataset: Path, tmp_path: Path) -> None:
                     source="x", progress=False)
 
 
+def test_odd_image_size_names_both_frames(tmp_path: Path) -> None:
+    write_known_motion(tmp_path / "training")
+    f = tmp_path / "training" / "episode_0000000.npz"  # the first frame read is the odd one
+    frame = dict(np.load(f))
+    frame["rgb_static"] = np.zeros((24, 24, 3), np.uint8)
+    np.savez(f, **frame)
+    with pytest.raises(DatasetError, match=r"episode_0000002\.npz.*\(20, 20, 3\) differs "
+                                           r"from \(24, 24, 3\) of episode_0000000\.npz"):
+        build_split(open_split(tmp_path, "training"), CFG, tmp_path / "out", source="x",
+                    progress=False)
+
+
 def _digest(d: Path) -> dict[str, str]:
     return {p.relative_to(d).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in sorted(d.rglob("*")) if p.is_file()}
