@@ -75,6 +75,11 @@ ARMS: dict[str, str] = {
     "b256_lr1e-3_750": "steps: 750, batch_size: 256, lr: 0.001, warmup: 100",
     "b256_lr1e-3_1500_wd0.5": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                               "weight_decay: 0.5",
+    # session 11: object tokens of the scene (mowm.policy.scene_objects)
+    "b256_lr1e-3_1500_obj": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                            "scene_tokens: objects",
+    "b256_lr1e-3_3000_obj": "steps: 3000, batch_size: 256, lr: 0.001, warmup: 100, "
+                            "scene_tokens: objects",
 }
 FIT_CLIPS = 256
 

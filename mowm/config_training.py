@@ -170,6 +170,8 @@ class PolicyConfig(TrainSection):
     # robot state (and the `state` variant's scene state)
     scene_relative: bool = False  # `state`: the blocks' positions relative to the TCP as inputs
     scene_text: bool = False  # `state`: the instruction as an input of the scene MLP
+    scene_tokens: str = "mlp"  # `state`: mlp (one MLP on scene_obs) | objects (a token per
+    # block and fixture, text-modulated, with self-attention: mowm.policy.fusion.state)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -192,6 +194,8 @@ class PolicyConfig(TrainSection):
             raise ParamsError(f"policy.head: {self.head!r} is not transformer|mlp")
         if self.angles not in ("raw", "sincos"):
             raise ParamsError(f"policy.angles: {self.angles!r} is not raw|sincos")
+        if self.scene_tokens not in ("mlp", "objects"):
+            raise ParamsError(f"policy.scene_tokens: {self.scene_tokens!r} is not mlp|objects")
         if self.state_noise < 0:
             raise ParamsError(f"policy.state_noise: {self.state_noise} must be >= 0")
         if self.text_noise < 0:

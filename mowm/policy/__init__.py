@@ -36,10 +36,11 @@ FORMAT = "mowm-policy/1"
 ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "head_depth",
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
              "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
-             "angles", "scene_relative", "scene_text")
+             "angles", "scene_relative", "scene_text", "scene_tokens")
 # keys a model saved before they existed lacks
 ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
-                 "angles": "raw", "scene_relative": False, "scene_text": False}
+                 "angles": "raw", "scene_relative": False, "scene_text": False,
+                 "scene_tokens": "mlp"}
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 
@@ -68,8 +69,8 @@ class Policy(SavedModel):
                                    n_tokens=n_tokens, image_size=image_size)
         self.angles = ROBOT_ANGLES if cfg.angles == "sincos" else ()
         state_in = state_dim + len(self.angles)
-        self.head = DiffusionHead(cfg, cond_dim=cfg.dim, n_tokens=n_tokens, steps=T,
-                                  state_dim=state_in, text_dim=d_text, chunk=chunk,
+        self.head = DiffusionHead(cfg, cond_dim=cfg.dim, n_tokens=self.fusion.out_tokens,
+                                  steps=T, state_dim=state_in, text_dim=d_text, chunk=chunk,
                                   action_dim=action_dim)
         self.action_norm = Normalizer(action_dim, "minmax")
         self.state_norm = Normalizer(state_in, "meanstd")

@@ -1,5 +1,6 @@
 """The denoiser's transformer blocks (eq. 7's eps_theta): pre-norm decoder blocks of
-self-attention over the action chunk, cross-attention to the condition tokens and a GELU FFN.
+self-attention over the action chunk, cross-attention to the condition tokens and a GELU FFN;
+and the encoder block (self-attention + FFN) of the ``state`` variant's object tokens.
 
 The same computation as ``nn.TransformerDecoderLayer(norm_first=True, batch_first=True)``,
 written with separate query and key/value projections and
@@ -67,6 +68,23 @@ class DecoderBlock(nn.Module):
         return x + self.drop(self.ffn(self.norm3(x)))
 
 
+class EncoderBlock(nn.Module):
+    """``x + SelfAttn(LN x)``, then ``+ FFN(LN x)`` (pre-norm, as
+    ``nn.TransformerEncoderLayer(norm_first=True)``)."""
+
+    def __init__(self, width: int, heads: int, hidden: int, dropout: float) -> None:
+        super().__init__()
+        self.norm1, self.norm2 = nn.LayerNorm(width), nn.LayerNorm(width)
+        self.attn = Attention(width, heads, dropout, cross=False)
+        self.ffn = nn.Sequential(nn.Linear(width, hidden), nn.GELU(), nn.Dropout(dropout),
+                                 nn.Linear(hidden, width))
+        self.drop = nn.Dropout(dropout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x + self.drop(self.attn(self.norm1(x)))
+        return x + self.drop(self.ffn(self.norm2(x)))
+
+
 class Decoder(nn.Module):
     """``depth`` :class:`DecoderBlock` s over the action tokens [B, chunk, W]."""
 
@@ -81,4 +99,4 @@ class Decoder(nn.Module):
         return x
 
 
-__all__ = ["Attention", "Decoder", "DecoderBlock"]
+__all__ = ["Attention", "Decoder", "DecoderBlock", "EncoderBlock"]

@@ -56,9 +56,10 @@ def _batch(p: Policy, b: int = B, seed: int = 0) -> dict[str, torch.Tensor]:
     return out
 
 
-@pytest.mark.parametrize("name", FUSIONS.names())
-def test_loss_and_sample(name: str) -> None:
-    p = _policy(name)
+@pytest.mark.parametrize("name, opts", [*((n, {}) for n in FUSIONS.names()),
+                                        ("state", {"scene_tokens": "objects"})])
+def test_loss_and_sample(name: str, opts: dict[str, str]) -> None:
+    p = _policy(name, tiny_cfg(**opts))
     batch = _batch(p)
     assert set(p.needs()) >= {"text_pooled", "robot_obs"}
     assert set(p.fusion.needs()) <= set(p.needs())
@@ -111,7 +112,8 @@ def test_needs_statistics_and_inputs() -> None:
 
 
 @pytest.mark.parametrize("name, opts", [("concat", {}), ("none", {}),
-                                        ("state", {"scene_relative": True, "scene_text": True})])
+                                        ("state", {"scene_relative": True, "scene_text": True}),
+                                        ("state", {"scene_tokens": "objects"})])
 def test_save_load_round_trip(name: str, opts: dict[str, bool], tmp_path: Path) -> None:
     p = _policy(name, tiny_cfg(**opts)).eval()
     batch = _batch(p)
@@ -215,10 +217,11 @@ def test_text_noise_only_in_training() -> None:
     assert torch.equal(_policy("state").train().condition(b).text, b["text_pooled"])
 
 
-def test_state_noise_only_in_training() -> None:
+@pytest.mark.parametrize("tokens", ["mlp", "objects"])
+def test_state_noise_only_in_training(tokens: str) -> None:
     """policy.state_noise perturbs the standardised robot state (and the `state` variant's
     scene tokens) while training, never at evaluation."""
-    p = _policy("state", tiny_cfg(state_noise=0.5))
+    p = _policy("state", tiny_cfg(state_noise=0.5, scene_tokens=tokens))
     b = _batch(p)
     p.eval()
     clean = p.condition(b)
@@ -229,6 +232,25 @@ def test_state_noise_only_in_training() -> None:
     assert not torch.allclose(noisy.tokens, clean.tokens)
     p.eval()
     assert torch.equal(p.condition(b).state, clean.state)
+
+
+def test_object_tokens_bind_the_named_block() -> None:
+    """scene_tokens: objects gives 1 + K tokens; moving a block changes them, and so does the
+    instruction alone (FiLM), on every object token."""
+    from mowm.policy.scene_objects import OBJECTS
+
+    p = _policy("state", tiny_cfg(scene_tokens="objects")).eval()
+    b = _batch(p)
+    base = p.fusion(**{k: b[k] for k in p.fusion.needs()})
+    assert base.shape == (B, 1, 1 + len(OBJECTS), p.cfg.dim) == (B, 1, p.fusion.out_tokens,
+                                                                   p.cfg.dim)
+    moved = dict(b, scene_obs=b["scene_obs"].clone())
+    moved["scene_obs"][:, 12:15] += 0.3  # the blue block
+    out = p.fusion(**{k: moved[k] for k in p.fusion.needs()})
+    assert not torch.allclose(out, base)  # self-attention mixes it into the others too
+    other = dict(b, text_pooled=b["text_pooled"].roll(1, dims=-1))  # LayerNorm-proof
+    diff = (p.fusion(**{k: other[k] for k in p.fusion.needs()}) - base).abs().amax(-1)
+    assert (diff[:, :, 1:] > 1e-4).all()
 
 
 def test_policy_params_sections() -> None:

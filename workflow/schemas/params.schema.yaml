@@ -219,6 +219,7 @@ properties:
       angles: {type: string, enum: [raw, sincos]}
       scene_relative: {type: boolean}
       scene_text: {type: boolean}
+      scene_tokens: {type: string, enum: [mlp, objects]}
       ffn_mult: {type: number, exclusiveMinimum: 0}
       dropout: {type: number, minimum: 0, maximum: 1}
       diffusion_steps_train: {type: integer, minimum: 1}

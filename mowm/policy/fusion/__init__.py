@@ -21,7 +21,9 @@ takes keyword arguments only,
   reads it only for ``state`` with ``policy.scene_relative``);
 
 and returns Phi_final [B, T', N_s, D] (D = ``cfg.dim``): T' = T for the variants that read a
-world model, T' = 1 for ``none`` (the current frame is one time step). The class attributes
+world model, T' = 1 for ``none`` (the current frame is one time step); ``out_tokens`` is its N_s
+(``n_tokens`` unless a variant sets its own, as ``state`` with ``policy.scene_tokens:
+objects``). The class attributes
 ``needs_pixel``, ``needs_latent``, ``needs_text``, ``needs_frame``, ``needs_scene`` and
 ``needs_robot`` (set per instance where an option changes them) say which inputs a variant
 reads; the others may be ``None``, so a planner or feature cache can skip the world models a
@@ -75,6 +77,7 @@ class Fusion(nn.Module):
         self.cfg, self.dim = cfg, cfg.dim
         self.c_low, self.c_latent, self.d_text = c_low, c_latent, d_text
         self.n_tokens, self.image_size = n_tokens, image_size
+        self.out_tokens = n_tokens  # tokens per step of Phi_final (a variant may set its own)
         # eq. 4: Phi' = W Phi (after a LayerNorm) for each world model's features it reads
         if type(self).needs_pixel:
             self.w_pixel = projection(c_low, cfg.dim)

@@ -14,7 +14,10 @@ variant. Two options make the MLP's job easier (both off by default):
   instead of leaving the selection to the head's attention.
 
 Neither moved task success beyond the seed spread (experiments/results/policy_recipe.md,
-session 10: 0.049 and 0.098 against the default's 0.088 / 0.078). The diagnostic bounds what
+session 10: 0.049 and 0.098 against the default's 0.088 / 0.078). ``policy.scene_tokens:
+objects`` replaces the MLP by object tokens (:mod:`mowm.policy.scene_objects`: a token per block
+and fixture, text-modulated, with a robot token and self-attention; ``1 + K`` tokens instead of
+``N_s``); the two options above do not apply to it. The diagnostic bounds what
 the head, the data and the controller allow: if this row fails, the problem is data or
 control, not vision or the world models.
 """
@@ -24,8 +27,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from mowm.policy.fusion import FUSIONS, SCENE_OBS_DIM, Fusion
+from mowm.policy.fusion import FUSIONS, ROBOT_OBS_DIM, SCENE_OBS_DIM, Fusion
 from mowm.policy.normalize import SCENE_ANGLES, Normalizer, angle_features
+from mowm.policy.scene_objects import SceneObjects
 
 HIDDEN = 256
 TEXT_IN = 32  # scene_text: width of the instruction's projection
@@ -40,6 +44,13 @@ class StateFusion(Fusion):
 
     def build(self) -> None:
         cfg, n_tokens, d_text = self.cfg, self.n_tokens, self.d_text
+        if cfg.scene_tokens == "objects":
+            self.needs_robot = self.needs_text = True
+            self.objects = SceneObjects(cfg.dim, d_text, cfg.fusion_heads, cfg.ffn_mult,
+                                        cfg.dropout, ROBOT_OBS_DIM)
+            self.out_tokens = SceneObjects.tokens
+            return
+        self.objects = None
         self.needs_robot, self.needs_text = cfg.scene_relative, cfg.scene_text
         self.angles = SCENE_ANGLES if cfg.angles == "sincos" else ()
         width = SCENE_OBS_DIM + len(self.angles) + (9 if cfg.scene_relative else 0)
@@ -57,6 +68,12 @@ class StateFusion(Fusion):
         ``robot_obs`` [N, 15] with ``scene_relative``)."""
         if scene_obs is None:
             raise ValueError("fusion 'state' needs the training clips' scene_obs statistics")
+        if self.objects is not None:
+            if robot_obs is None:
+                raise ValueError("fusion 'state' with scene_tokens: objects needs the training "
+                                 "clips' robot_obs statistics")
+            self.objects.fit(scene_obs, robot_obs)
+            return
         if self.cfg.scene_relative and robot_obs is None:
             raise ValueError("fusion 'state' with scene_relative needs the training clips' "
                              "robot_obs statistics")
@@ -74,7 +91,12 @@ class StateFusion(Fusion):
         return x
 
     def fuse(self, **inputs: torch.Tensor) -> torch.Tensor:
-        """[B, 24] (+ [B, 15], [B, D_text]) -> [B, 1, N_s, D]."""
+        """[B, 24] (+ [B, 15], [B, D_text]) -> [B, 1, N_s, D] ([B, 1, 1 + K, D] with object
+        tokens)."""
+        if self.objects is not None:
+            noise = self.cfg.state_noise if self.training else 0.0
+            return self.objects(inputs["scene_obs"], inputs["robot_obs"], inputs["text_pooled"],
+                                noise)
         x = self.scene_norm.normalize(self._features(inputs["scene_obs"],
                                                      inputs.get("robot_obs")))
         if self.training and self.cfg.state_noise > 0:  # policy.state_noise, as the robot's

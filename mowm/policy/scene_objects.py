@@ -1,0 +1,88 @@
+"""The privileged scene as object tokens (``policy.scene_tokens: objects`` of the ``state``
+diagnostic): one token per block and per fixture instead of one MLP over ``scene_obs``.
+
+Each object k of :data:`OBJECTS` becomes the feature vector [one-hot(k), pose, pose - TCP,
+state]: the three blocks their pose (xyz + Euler angles) and their position relative to the TCP
+(``robot_obs[:3]``), the six fixtures their joint or light state (``scene_obs[0:6]``; their
+position is the scene's layout, which ``scene_obs`` does not hold). The features are
+standardised (statistics of the training clips over all tokens), embedded by one shared MLP,
+modulated by the instruction (FiLM: ``h * (1 + scale(text)) + shift(text)``, so the token of
+the named block can differ from the others), and refined together with a robot token by
+:data:`LAYERS` self-attention blocks; the output is the robot token and the object tokens,
+[B, 1, 1 + K, D].
+
+Why: a regressor from the flat state fits the actions of unseen episodes (new block layouts)
+with R^2 0.65, one on object tokens with text FiLM 0.74 (experiments/state_probe.py,
+experiments/results/policy_recipe.md, session 11): the weights shared across blocks generalise
+across layouts.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from mowm.policy.blocks import EncoderBlock
+from mowm.policy.normalize import Normalizer
+
+BLOCKS = (("block_red", 6), ("block_blue", 12), ("block_pink", 18))  # scene_obs pose start
+FIXTURES = (("slider", 0), ("drawer", 1), ("button", 2), ("switch", 3), ("lightbulb", 4),
+            ("led", 5))  # scene_obs index of the state
+OBJECTS = tuple(name for name, _ in BLOCKS + FIXTURES)
+FEATURES = len(OBJECTS) + 6 + 3 + 1  # one-hot, pose, pose - TCP, state
+LAYERS = 2
+
+
+def object_features(scene_obs: torch.Tensor, robot_obs: torch.Tensor) -> torch.Tensor:
+    """[B, 24], [B, 15] -> [B, K, FEATURES] (see the module docstring)."""
+    b, k = scene_obs.shape[0], len(OBJECTS)
+    feats = scene_obs.new_zeros(b, k, FEATURES)
+    feats[:, :, :k] = torch.eye(k, dtype=scene_obs.dtype, device=scene_obs.device)
+    for i, (_, start) in enumerate(BLOCKS):
+        pose = scene_obs[:, start:start + 6]
+        feats[:, i, k:k + 6] = pose
+        feats[:, i, k + 6:k + 9] = pose[:, :3] - robot_obs[:, :3]
+    for j, (_, idx) in enumerate(FIXTURES):
+        feats[:, len(BLOCKS) + j, -1] = scene_obs[:, idx]
+    return feats
+
+
+class SceneObjects(nn.Module):
+    """Object tokens of the scene, text-modulated, with a robot token: [B, 1, 1 + K, D]."""
+
+    tokens = 1 + len(OBJECTS)
+
+    def __init__(self, dim: int, d_text: int, heads: int, ffn_mult: float, dropout: float,
+                 robot_dim: int) -> None:
+        super().__init__()
+        self.norm = Normalizer(FEATURES, "meanstd")
+        self.robot_norm = Normalizer(robot_dim, "meanstd")
+        self.embed = nn.Sequential(nn.Linear(FEATURES, dim), nn.SiLU(), nn.Linear(dim, dim))
+        self.film = nn.Sequential(nn.LayerNorm(d_text), nn.Linear(d_text, 2 * dim))
+        self.robot = nn.Sequential(nn.Linear(robot_dim, dim), nn.SiLU(), nn.Linear(dim, dim))
+        self.blocks = nn.ModuleList(EncoderBlock(dim, heads, int(ffn_mult * dim), dropout)
+                                    for _ in range(LAYERS))
+        self.out_norm = nn.LayerNorm(dim)
+
+    def fit(self, scene_obs: torch.Tensor, robot_obs: torch.Tensor) -> None:
+        """The standardisers' statistics from the training clips' states."""
+        self.norm.fit(object_features(scene_obs, robot_obs).flatten(0, 1))
+        self.robot_norm.fit(robot_obs)
+
+    def forward(self, scene_obs: torch.Tensor, robot_obs: torch.Tensor, text: torch.Tensor,
+                noise: float = 0.0) -> torch.Tensor:
+        x = self.norm.normalize(object_features(scene_obs, robot_obs))
+        r = self.robot_norm.normalize(robot_obs)
+        if noise > 0:  # policy.state_noise (training only; the caller decides)
+            x = x + torch.randn_like(x) * noise
+            r = r + torch.randn_like(r) * noise
+        scale, shift = self.film(text).unsqueeze(1).chunk(2, dim=-1)
+        h = self.embed(x)
+        h = h * (1 + scale.to(h.dtype)) + shift.to(h.dtype)
+        h = torch.cat([self.robot(r)[:, None].to(h.dtype), h], dim=1)
+        for block in self.blocks:
+            h = block(h)
+        return self.out_norm(h).unsqueeze(1)
+
+
+__all__ = ["FEATURES", "OBJECTS", "SceneObjects", "object_features"]
