@@ -72,8 +72,11 @@ class Tracker:
         self._metrics: list[Any] = []
         run = self._reopen(run_id) if run_id else None
         if run is None:
+            from mowm.provenance import machine
+
+            facts = {f"mowm.{k}": v for k, v in machine().items()}  # what decides the bits
             run = self.client.create_run(self.experiment_id, run_name=stage,
-                                         tags={"mowm.stage": stage, **(tags or {})})
+                                         tags={"mowm.stage": stage, **facts, **(tags or {})})
         self.run_id: str = run.info.run_id
         self.resumed = run_id is not None and self.run_id == run_id
 

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from mowm.provenance import sources_digest
+from mowm.provenance import machine, sources_digest
 
 
 def test_digest_follows_content_not_order(tmp_path: Path) -> None:
@@ -18,3 +18,12 @@ def test_digest_follows_content_not_order(tmp_path: Path) -> None:
 
 def test_package_globs_cover_the_simulator() -> None:
     assert sources_digest(["sim/*.py"]) != sources_digest(["sim/env.py"])
+
+
+def test_machine_names_cpu_and_kernels() -> None:
+    import torch
+
+    m = machine()
+    assert set(m) == {"cpu", "cpu_capability", "torch"} and m["cpu"]
+    assert m["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert m["torch"] == torch.__version__

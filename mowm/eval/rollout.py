@@ -30,7 +30,7 @@ from mowm.eval.policy import POLICIES, factory_identity, load_policies
 from mowm.eval.results import ResultsLog, atomic_write_json, summarize, summary_lines
 from mowm.eval.worker import ChainRunner, WorkerSpec, init_worker, run_chain
 from mowm.paths import eval_dir
-from mowm.provenance import sources_digest
+from mowm.provenance import machine, sources_digest
 
 MP_CONTEXT = "spawn"
 
@@ -134,7 +134,8 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
     summary.update(policy=policy, scene=scene, ep_len=ev.ep_len, chain_length=ev.chain_length,
                    sequences=str(seq_path), workers=workers, resumed=len(wanted) - len(todo),
                    elapsed_s=round(time.perf_counter() - t0, 2),
-                   chain_seconds=round(sum(r.get("seconds", 0.0) for r in finished), 2))
+                   chain_seconds=round(sum(r.get("seconds", 0.0) for r in finished), 2),
+                   machine=machine())
     atomic_write_json(out / "results.json", summary)
     return summary
 

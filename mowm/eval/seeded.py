@@ -97,7 +97,8 @@ def pool(params: Params, per_seed: dict[int, dict[str, Any]], out: Path,
         avg_len_sem=(round(statistics.stdev(done) / math.sqrt(len(done)), 4)
                      if len(done) > 1 else 0.0),
         elapsed_s=round(sum(p["elapsed_s"] for p in per_seed.values()), 2),
-        chain_seconds=round(sum(p["chain_seconds"] for p in per_seed.values()), 2))
+        chain_seconds=round(sum(p["chain_seconds"] for p in per_seed.values()), 2),
+        machine=first.get("machine"))
     return summary
 
 

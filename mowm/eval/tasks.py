@@ -207,7 +207,7 @@ def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
                    progress: bool = True) -> dict[str, Any]:
     """Run (or resume) every start into ``<out>``; returns the summary it writes."""
     from mowm.eval.policy import POLICIES, factory_identity, load_policies
-    from mowm.provenance import sources_digest
+    from mowm.provenance import machine, sources_digest
 
     cfg = params.eval_tasks
     out = Path(out)
@@ -240,7 +240,7 @@ def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
     summary = summarize_tasks(records)
     summary.update(policy=policy, scenes=list(cfg.scenes), starts_per_task=cfg.starts,
                    ep_len=cfg.ep_len, seed=params.base.seed, phrase=cfg.phrase,
-                   elapsed_s=round(time.perf_counter() - t0, 2))
+                   elapsed_s=round(time.perf_counter() - t0, 2), machine=machine())
     atomic_write_json(out / "results.json", summary)
     return summary
 

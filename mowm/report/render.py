@@ -14,7 +14,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -86,6 +86,7 @@ def build_context(params: Params, *, tracking: bool = True) -> dict[str, Any]:
             "differences": diffs, "resamples": RESAMPLES, "paper": paper, "ablation": ablation,
             "runs": runs, "tracking_uri": display_uri(uri), "client": client,
             "commit": git_commit(ignore=(report_dir(params),)),
+            "machines": machines([r.results for r in rows + seen_rows]),
             "chains": sorted({r.num_sequences for r in rows}), "seeds": seeds,
             "reference": next((p for p in paper.table1 if p.method == "MoWM"), None)}
 
@@ -96,6 +97,16 @@ def _row_json(row: Any) -> dict[str, Any]:
             "spread": None if row.avg_len.spread is None else round(row.avg_len.spread, 4),
             "spread_kind": row.spread_kind, "chains": row.num_sequences,
             "seeds": list(row.seeds)}
+
+
+def machines(results: Sequence[Path]) -> list[str]:
+    """The machines (``mowm.provenance.machine``) the evaluations in ``results`` ran on, one
+    line each: ``cpu (cpu_capability, torch version)``; "unrecorded" for results before it."""
+    out = set()
+    for f in results:
+        m = json.loads(Path(f).read_text()).get("machine") if Path(f).is_file() else None
+        out.add(f"{m['cpu']} ({m['cpu_capability']}, torch {m['torch']})" if m else "unrecorded")
+    return sorted(out)
 
 
 def summary_json(ctx: Mapping[str, Any]) -> dict[str, Any]:
@@ -110,7 +121,7 @@ def summary_json(ctx: Mapping[str, Any]) -> dict[str, Any]:
             "task_success": round(t["task_success"], 4), "starts": t["starts"],
             "per_task": {k: round(e["rate"], 4) for k, e in t["per_task"].items()}}
     return {"profile": ctx["params"].base.profile, "commit": ctx["commit"],
-            "variants": variants,
+            "machines": ctx["machines"], "variants": variants,
             "differences": {split: [d.as_dict() for d in ds]
                             for split, ds in ctx["differences"].items()}}
 

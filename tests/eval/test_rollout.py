@@ -18,6 +18,7 @@ from mowm.config import ROOT, Params, load_params
 from mowm.eval.chains import get_chains, sequences_path
 from mowm.eval.results import ResultsLog, ResultsMismatch, read_jsonl, summarize, summary_lines
 from mowm.eval.rollout import evaluate
+from mowm.provenance import machine
 from mowm.sim.sequences import sample_sequences
 
 HEADER = {"policy": "expert", "scene": "D", "sequences": "s.json", "ep_len": 10,
@@ -142,7 +143,9 @@ def test_video_of_the_first_chain(tmp_path: Path) -> None:
     s = evaluate(_params(videos=1, ep_len=25), num_sequences=2, workers=1, out=out,
                  sequences_dir=tmp_path / "seqs", progress=False)
     assert s["num_sequences"] == 2 and s["policy"] == "expert" and s["scene"] == "D"
-    assert json.loads((out / "results.json").read_text())["avg_len"] == s["avg_len"]
+    saved = json.loads((out / "results.json").read_text())
+    assert saved["avg_len"] == s["avg_len"]
+    assert saved["machine"] == machine() and saved["machine"]["cpu"]  # what decides the bits
     assert sorted(p.name for p in (out / "videos").iterdir()) == ["chain_0000.mp4"]
     rec = next(r for r in _chain_lines(out / "results.jsonl") if r["index"] == 0)
     cap = cv2.VideoCapture(str(out / "videos" / "chain_0000.mp4"))

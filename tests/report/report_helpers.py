@@ -22,7 +22,8 @@ def write_results(run_dir: Path, completed: Sequence[int], *, seeds: list[dict] 
     header = {"kind": "header", "policy": f"mowm_{variant}", "scene": scene, "ep_len": 360,
               "chain_length": 5}
     (run_dir / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in [header, *recs]))
-    summary = {**summarize(recs), "policy": f"mowm_{variant}", "scene": scene}
+    summary = {**summarize(recs), "policy": f"mowm_{variant}", "scene": scene,
+               "machine": {"cpu": "Test CPU 9000", "cpu_capability": "AVX512", "torch": "2.13"}}
     if seeds is not None:
         summary["seeds"] = seeds
     (run_dir / "results.json").write_text(json.dumps(summary))

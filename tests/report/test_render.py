@@ -57,6 +57,7 @@ def test_render(project, params: Params) -> None:  # noqa: ANN001
     assert ("| Imitation learning-based | RT-1 | 0.533 | 0.222 | 0.094 | 0.038 | 0.013 | 0.90 |"
             in t1)
     assert "`data/calvin_sim`" in t1 and "| profile | `default` |" in t1
+    assert "| machine (CPU, torch's CPU kernels) | Test CPU 9000 (AVX512, torch 2.13) (" in t1
     t2 = (out / "table2.md").read_text()
     assert ("| MoWM (only pixel feature) | `pixel_only` | reported in the paper, not measured "
             "here | 0.927 | 0.831 | 0.741 | 0.652 | 0.560 | 3.70 |") in t2

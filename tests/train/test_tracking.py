@@ -84,6 +84,9 @@ def test_run_params_metrics_and_resume(tmp_path: Path, uri: str,
     ckpt = Path(run.data.tags["mowm.checkpoint"])
     assert ckpt == list_checkpoints(tmp_path / "checkpoints")[-1] and ckpt.is_dir()
     assert run.data.tags["mowm.model"] == str(tmp_path / MODEL_FILE)
+    from mowm.provenance import machine
+
+    assert {f"mowm.{k}": v for k, v in machine().items()}.items() <= run.data.tags.items()
     assert [a.path for a in client.list_artifacts(run.info.run_id)] == [TRAINER_FILE]
 
     # resume: drop the final checkpoint and the model; the same run continues to equal weights
