@@ -22,13 +22,14 @@ configfile: "params.yaml"
 report: "workflow/report/workflow.rst"
 
 
-validate(config, "workflow/schemas/params.schema.yaml")
-
+# --config first: its values are never handed on, so checking them would only mislead
 if workflow.config_settings.config:
     raise ValueError(
         "--config is not handed on to the mowm commands; put the values in an overlay "
         "YAML and pass it with --configfile"
     )
+
+validate(config, "workflow/schemas/params.schema.yaml")
 
 # params.yaml, then every --configfile overlay in order: what each mowm command merges.
 PARAMS_FILES = list(

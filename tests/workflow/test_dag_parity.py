@@ -170,12 +170,14 @@ def test_overlays_are_handed_on() -> None:
         assert step.params_files == ["params.yaml", "workflow/params/smoke.yaml"], name
 
 
-def test_config_flag_is_refused() -> None:
-    """--config values would not reach mowm: the workflow refuses them."""
-    proc = run_snakemake(["-n", "--cores", "1", "--config", "data={root: data/elsewhere}"],
-                         cwd=ROOT)
+@pytest.mark.parametrize("value", ["data={root: data/elsewhere}", "policy={steps: 3.5}"])
+def test_config_flag_is_refused(value: str) -> None:
+    """--config values would not reach mowm: the workflow refuses them, before it checks them
+    (an invalid value gets the same advice, not a schema error)."""
+    proc = run_snakemake(["-n", "--cores", "1", "--config", value], cwd=ROOT)
     assert proc.returncode != 0
     assert "--config is not handed on" in proc.stdout
+    assert "ValidationError" not in proc.stdout
 
 
 def test_dvc_metrics_list_every_variant() -> None:
