@@ -13,6 +13,7 @@ import sys
 from collections.abc import Callable
 
 from mowm.config import Params, ParamsError, load_params
+from mowm.registry import import_plugins
 
 COMMAND_MODULES = (
     "mowm.data.generate",
@@ -41,14 +42,9 @@ UNPINNED = ("bench", "ui")
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mowm", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
+    import_plugins(COMMAND_MODULES, "command")
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as e:
-            if e.name != name:  # a missing dependency of an existing stage is a real error
-                raise
-            continue  # a stage that is not written yet
-        module.register(sub)
+        importlib.import_module(name).register(sub)
     return parser
 
 

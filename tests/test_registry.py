@@ -1,10 +1,10 @@
-"""Tests of mowm.registry.Registry."""
+"""Tests of mowm.registry: the Registry and the plugin imports."""
 
 from __future__ import annotations
 
 import pytest
 
-from mowm.registry import Registry
+from mowm.registry import Registry, import_plugins, package_modules
 
 
 def test_register_get_names() -> None:
@@ -52,3 +52,17 @@ def test_project_registries() -> None:
 
     assert "expert" in POLICIES
     assert "sim" in load_benchmarks() and BENCHMARKS.get("sim").name == "sim"
+
+
+def test_import_plugins_refuses_a_missing_module() -> None:
+    import_plugins(["mowm.registry"], "test")  # an existing module: fine
+    with pytest.raises(ImportError, match="test module 'mowm.no_such_module' is listed"):
+        import_plugins(["mowm.no_such_module"], "test")
+
+
+def test_package_modules_lists_the_fusion_files() -> None:
+    import mowm.policy.fusion as fusion
+
+    mods = package_modules(fusion.__name__, fusion.__path__)
+    assert "mowm.policy.fusion.concat" in mods and mods == sorted(mods)
+    assert {m.rsplit(".", 1)[1] for m in mods} == set(fusion.FUSIONS.names())

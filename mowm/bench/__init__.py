@@ -11,11 +11,11 @@ Every benchmark gets the options ``--params``, ``--quick`` (fewer, shorter repet
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 
 from mowm.bench.core import BENCHMARKS, Benchmark, Figure, benchmark, render_table, write_json
 from mowm.config import Params
+from mowm.registry import import_plugins
 
 BENCH_MODULES: tuple[str, ...] = (
     "mowm.bench.peak",
@@ -28,13 +28,8 @@ BENCH_MODULES: tuple[str, ...] = (
 
 
 def load_benchmarks() -> list[str]:
-    """Import the benchmark modules that exist; returns the registered names."""
-    for name in BENCH_MODULES:
-        try:
-            importlib.import_module(name)
-        except ModuleNotFoundError as e:
-            if e.name != name:  # a missing dependency of an existing module is a real error
-                raise
+    """Import :data:`BENCH_MODULES`; returns the registered names."""
+    import_plugins(BENCH_MODULES, "benchmark")
     return BENCHMARKS.names()
 
 

@@ -19,7 +19,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from mowm.config import Params
-from mowm.registry import Registry
+from mowm.registry import Registry, import_plugins
 from mowm.sim.language import EVAL_ANNOTATIONS, TRAIN_ANNOTATIONS
 
 
@@ -46,10 +46,7 @@ POLICY_MODULES: tuple[str, ...] = ("mowm.policy.planner",)
 
 def load_policies() -> list[str]:
     """Import :data:`POLICY_MODULES`; returns the registered policy names."""
-    import importlib
-
-    for name in POLICY_MODULES:
-        importlib.import_module(name)
+    import_plugins(POLICY_MODULES, "policy")
     return POLICIES.names()
 
 

@@ -43,16 +43,14 @@ not part of a fusion module (features come in as tensors).
 
 from __future__ import annotations
 
-import importlib
 import math
-import pkgutil
 from typing import ClassVar
 
 import torch
 from torch import nn
 
 from mowm.config import PolicyConfig
-from mowm.registry import Registry
+from mowm.registry import Registry, import_plugins, package_modules
 
 INPUTS = ("phi_pixel", "phi_latent", "text_pooled", "frame", "scene_obs", "robot_obs")
 SCENE_OBS_DIM = 24  # CALVIN's scene_obs
@@ -186,8 +184,7 @@ def check_variants(names: tuple[str, ...] | list[str]) -> None:
 
 
 def _register_all() -> None:
-    for mod in pkgutil.iter_modules(__path__):
-        importlib.import_module(f"{__name__}.{mod.name}")
+    import_plugins(package_modules(__name__, __path__), "fusion")
     for n in FUSIONS.names():
         FUSIONS.get(n).name = n
 
