@@ -31,10 +31,12 @@ stages:
       - mowm/data/clips.py
       - mowm/data/preprocess.py
       - mowm/data/calvin.py
+      - mowm/data/formats.py
       - mowm/data/safe_npy.py
     params:
       - base.profile
       - data.root
+      - data.format
       - clips
     outs:
       - ${clips.root}/${base.profile}
@@ -205,6 +207,7 @@ stages:
         - mowm/policy/features.py
         - mowm/policy/head.py
         - mowm/policy/normalize.py
+        - mowm/policy/scene_objects.py
         - mowm/policy/train.py
         - mowm/policy/fusion
       params:

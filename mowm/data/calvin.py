@@ -26,6 +26,7 @@ from typing import Any, Self
 
 import numpy as np
 
+from mowm.data.formats import DATASETS
 from mowm.data.safe_npy import DatasetError, load_npy, load_pickled_dict
 from mowm.io import atomic_dir
 
@@ -251,6 +252,7 @@ class CalvinSplit:
         return len(ids)
 
 
+@DATASETS.register("calvin")
 def open_split(root: str | os.PathLike[str], split: str) -> CalvinSplit:
     """Open ``<root>/<split>``; :class:`DatasetError` if it is missing."""
     path = Path(root) / split

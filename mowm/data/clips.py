@@ -49,8 +49,8 @@ from mowm.data.calvin import (
     CalvinSplit,
     DatasetError,
     atomic_dir,
-    open_split,
 )
+from mowm.data.formats import open_dataset_split
 
 FORMAT = "mowm-clips/1"
 INDEX_FILE = "index.npz"
@@ -201,7 +201,7 @@ def preprocess(params: Params, *, source: str | None = None, out: str | None = N
     """Build the clips of every split of ``source`` (default ``data.root``) atomically."""
     src = source if source is not None else params.data.root
     final = clips_dir(params, out)
-    splits = [open_split(src, s) for s in SPLITS]
+    splits = [open_dataset_split(params.data.format, src, s) for s in SPLITS]
     summary: dict[str, Any] = {"format": FORMAT, "source": str(src), "splits": {}}
     with atomic_dir(final, overwrite=True) as tmp:
         for sp in splits:

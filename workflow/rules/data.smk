@@ -33,6 +33,7 @@ rule preprocess_clips:
             "mowm/data/clips.py",
             "mowm/data/preprocess.py",
             "mowm/data/calvin.py",
+            "mowm/data/formats.py",
             "mowm/data/safe_npy.py",
         ],
     output:
