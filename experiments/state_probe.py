@@ -18,6 +18,8 @@ Representations (``--reps``):
 * ``entity``: one token per object (3 blocks, 4 fixtures), each [type one-hot, pose, pose - TCP,
   state] through one shared MLP FiLM-ed by the text, then self-attention over the tokens and the
   robot token, attention-pooled by a text query: object-centric and weight-shared across colours;
+* ``flat_wide``: ``flat`` with 1,024 hidden units (3.2M parameters, more than ``entity``'s 1.2M):
+  the capacity control;
 * ``entity_nofix``: the same without the fixtures' positions (their tokens carry type and joint
   state only): what the `state` fusion can have without the scene's layout as an input.
 
@@ -151,9 +153,11 @@ def run(rep: str, seed: int, tr: dict, ho: dict, steps: int, executed: int) -> d
         rtr, rho = standardise(tr["robot"], ho["robot"])
         net = Entity(xtr.shape[-1], rtr.shape[1], tr["text"].shape[1], chunk * adim)
     else:
-        xtr, xho = standardise(flat_features(tr, rep), flat_features(ho, rep))
+        base = rep.removesuffix("_wide")
+        xtr, xho = standardise(flat_features(tr, base), flat_features(ho, base))
         rtr, rho = tr["robot"], ho["robot"]
-        net = MLP(xtr.shape[1], tr["text"].shape[1], chunk * adim)
+        net = MLP(xtr.shape[1], tr["text"].shape[1], chunk * adim,
+                  hidden=1024 if rep.endswith("_wide") else 512)
     # a held-out cut of the training episodes' own clips (same layouts): 1,000 clips
     perm = torch.randperm(len(xtr))
     own, fit = perm[:1000], perm[1000:]
