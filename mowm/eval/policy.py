@@ -24,8 +24,9 @@ from mowm.sim.language import EVAL_ANNOTATIONS, TRAIN_ANNOTATIONS
 
 
 @runtime_checkable
-class Policy(Protocol):
-    """CALVIN's model interface."""
+class Controller(Protocol):
+    """CALVIN's model interface: what an evaluation steps (the expert, a trained policy's
+    planner). Not :class:`mowm.policy.Policy`, the trained network a planner wraps."""
 
     needs_images: bool
 
@@ -36,9 +37,9 @@ class Policy(Protocol):
         """The 7-d relative action for observation ``obs`` under ``instruction``."""
 
 
-PolicyFactory = Callable[[Any, Params], Policy]
+PolicyFactory = Callable[[Any, Params], Controller]
 POLICIES: Registry[PolicyFactory] = Registry("policy")
-"""Policy factories ``factory(env, params) -> Policy`` by name."""
+"""Policy factories ``factory(env, params) -> Controller`` by name."""
 
 POLICY_MODULES: tuple[str, ...] = ("mowm.policy.planner",)
 """Modules that register further policies when imported (the learned MoWM planners)."""
@@ -140,5 +141,5 @@ class ExpertPolicy:
         return action
 
 
-__all__ = ["POLICIES", "POLICY_MODULES", "ExpertPolicy", "Policy", "PolicyFactory",
+__all__ = ["POLICIES", "POLICY_MODULES", "Controller", "ExpertPolicy", "PolicyFactory",
            "factory_identity", "factory_needs_images", "instruction_to_task", "load_policies"]

@@ -17,7 +17,7 @@ from typing import Any
 
 from mowm.config import Params
 from mowm.eval.chains import initial_scene_obs
-from mowm.eval.policy import POLICIES, Policy, factory_needs_images
+from mowm.eval.policy import POLICIES, Controller, factory_needs_images
 from mowm.eval.video import ChainVideo
 from mowm.sim.env import EnvConfig, PlayTableEnv
 from mowm.sim.language import EVAL_ANNOTATIONS
@@ -53,7 +53,7 @@ def video_path(video_dir: str | Path, index: int) -> Path:
     return Path(video_dir) / f"chain_{index:04d}.mp4"
 
 
-def rollout(env: PlayTableEnv, policy: Policy, task: str, obs: dict, ep_len: int, oracle: Tasks,
+def rollout(env: PlayTableEnv, policy: Controller, task: str, obs: dict, ep_len: int, oracle: Tasks,
             video: ChainVideo | None = None, label: str = "",
             instruction: str | None = None) -> tuple[bool, int, dict]:
     """CALVIN's subtask rollout: ``(success, steps taken, last obs)``; the policy gets the

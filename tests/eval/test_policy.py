@@ -8,8 +8,8 @@ import pytest
 import mowm.sim.expert
 from mowm.eval.policy import (
     POLICIES,
+    Controller,
     ExpertPolicy,
-    Policy,
     factory_needs_images,
     instruction_to_task,
 )
@@ -67,7 +67,7 @@ def test_expert_policy_plans_and_holds(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(mowm.sim.expert, "Expert", _FakeExpert)
     _FakeExpert.started = []
     policy = ExpertPolicy(_Env(), None)
-    assert isinstance(policy, Policy)
+    assert isinstance(policy, Controller)
     open_drawer = EVAL_ANNOTATIONS["open_drawer"]
     assert np.allclose(policy.step({}, open_drawer), 0.1)
     assert np.allclose(policy.step({}, open_drawer), 0.2)
