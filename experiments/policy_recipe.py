@@ -80,6 +80,11 @@ ARMS: dict[str, str] = {
                             "scene_tokens: objects",
     "b256_lr1e-3_3000_obj": "steps: 3000, batch_size: 256, lr: 0.001, warmup: 100, "
                             "scene_tokens: objects",
+    # session 11: no arm joints in the robot state (policy.robot_state: tcp)
+    "b256_lr1e-3_1500_tcp": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                            "robot_state: tcp",
+    "b256_lr1e-3_1500_obj_tcp": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                                "scene_tokens: objects, robot_state: tcp",
 }
 FIT_CLIPS = 256
 

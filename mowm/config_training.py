@@ -170,6 +170,8 @@ class PolicyConfig(TrainSection):
     # robot state (and the `state` variant's scene state)
     scene_relative: bool = False  # `state`: the blocks' positions relative to the TCP as inputs
     scene_text: bool = False  # `state`: the instruction as an input of the scene MLP
+    robot_state: str = "full"  # robot_obs dims the policy reads: full (15) | tcp (TCP pose,
+    # gripper width and command: no arm joints; mowm.policy.normalize.ROBOT_TCP)
     scene_tokens: str = "mlp"  # `state`: mlp (one MLP on scene_obs) | objects (a token per
     # block and fixture, text-modulated, with self-attention: mowm.policy.fusion.state)
 
@@ -194,6 +196,8 @@ class PolicyConfig(TrainSection):
             raise ParamsError(f"policy.head: {self.head!r} is not transformer|mlp")
         if self.angles not in ("raw", "sincos"):
             raise ParamsError(f"policy.angles: {self.angles!r} is not raw|sincos")
+        if self.robot_state not in ("full", "tcp"):
+            raise ParamsError(f"policy.robot_state: {self.robot_state!r} is not full|tcp")
         if self.scene_tokens not in ("mlp", "objects"):
             raise ParamsError(f"policy.scene_tokens: {self.scene_tokens!r} is not mlp|objects")
         if self.state_noise < 0:

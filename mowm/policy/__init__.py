@@ -29,18 +29,24 @@ import torch
 from mowm.config import PolicyConfig
 from mowm.policy.fusion import FUSIONS, build_fusion
 from mowm.policy.head import DiffusionHead, HeadCondition
-from mowm.policy.normalize import ROBOT_ANGLES, Normalizer, angle_features, snap_gripper
+from mowm.policy.normalize import (
+    ROBOT_ANGLES,
+    Normalizer,
+    angle_features,
+    robot_dims,
+    snap_gripper,
+)
 from mowm.saved_model import CONFIG_FILE, MODEL_FILE, SavedModel
 
 FORMAT = "mowm-policy/1"
 ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "head_depth",
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
              "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
-             "angles", "scene_relative", "scene_text", "scene_tokens")
+             "angles", "scene_relative", "scene_text", "scene_tokens", "robot_state")
 # keys a model saved before they existed lacks
 ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
                  "angles": "raw", "scene_relative": False, "scene_text": False,
-                 "scene_tokens": "mlp"}
+                 "scene_tokens": "mlp", "robot_state": "full"}
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 
@@ -68,7 +74,8 @@ class Policy(SavedModel):
         self.fusion = build_fusion(variant, cfg, c_low=c_low, c_latent=c_latent, d_text=d_text,
                                    n_tokens=n_tokens, image_size=image_size)
         self.angles = ROBOT_ANGLES if cfg.angles == "sincos" else ()
-        state_in = state_dim + len(self.angles)
+        self.robot_dims = robot_dims(cfg.robot_state, state_dim)
+        state_in = len(self.robot_dims) + len(self.angles)
         self.head = DiffusionHead(cfg, cond_dim=cfg.dim, n_tokens=self.fusion.out_tokens,
                                   steps=T, state_dim=state_in, text_dim=d_text, chunk=chunk,
                                   action_dim=action_dim)
@@ -91,9 +98,12 @@ class Policy(SavedModel):
         self.fusion.fit_statistics(scene_obs, robot_obs)
 
     def state_features(self, robot_obs: torch.Tensor) -> torch.Tensor:
-        """``robot_obs`` as the head reads it (before normalising): with ``policy.angles:
-        sincos`` the TCP's Euler angles as sines and cosines
+        """``robot_obs`` as the head reads it (before normalising): its ``policy.robot_state``
+        dims (:func:`~mowm.policy.normalize.robot_dims`), and with ``policy.angles: sincos``
+        the TCP's Euler angles as sines and cosines
         (:func:`~mowm.policy.normalize.angle_features`)."""
+        if len(self.robot_dims) != robot_obs.shape[-1]:
+            robot_obs = robot_obs[..., list(self.robot_dims)]
         return angle_features(robot_obs, self.angles) if self.angles else robot_obs
 
     def condition(self, batch: Mapping[str, Any]) -> HeadCondition:

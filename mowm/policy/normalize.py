@@ -21,6 +21,9 @@ from torch import nn
 MODES = ("minmax", "meanstd")
 GRIPPER_DIM = 6  # the gripper entry of CALVIN's 7-d relative action
 ROBOT_ANGLES = (3, 4, 5)  # robot_obs: the TCP's Euler angles
+# robot_obs dims of ``policy.robot_state: tcp``: the TCP's pose, the gripper's width and its last
+# command, without the seven arm joints (the same TCP pose has many joint solutions)
+ROBOT_TCP = (0, 1, 2, 3, 4, 5, 6, 14)
 SCENE_ANGLES = (9, 10, 11, 15, 16, 17, 21, 22, 23)  # scene_obs: the three blocks' Euler angles
 ANGLE_MODES = ("raw", "sincos")
 
@@ -109,5 +112,11 @@ def clip_statistics(dataset: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Ten
     return actions.reshape(-1, actions.shape[-1]), robot_obs, scene_obs
 
 
-__all__ = ["ANGLE_MODES", "GRIPPER_DIM", "MODES", "ROBOT_ANGLES", "SCENE_ANGLES", "Normalizer",
-           "angle_features", "clip_statistics", "snap_gripper"]
+def robot_dims(mode: str, dim: int = 15) -> tuple[int, ...]:
+    """The ``robot_obs`` dims a policy reads: all ``dim`` (``policy.robot_state: full``) or
+    :data:`ROBOT_TCP` (``tcp``)."""
+    return tuple(range(dim)) if mode == "full" else ROBOT_TCP
+
+
+__all__ = ["ANGLE_MODES", "GRIPPER_DIM", "MODES", "ROBOT_ANGLES", "ROBOT_TCP", "SCENE_ANGLES",
+           "Normalizer", "angle_features", "clip_statistics", "robot_dims", "snap_gripper"]

@@ -53,8 +53,10 @@ class SceneObjects(nn.Module):
     tokens = 1 + len(OBJECTS)
 
     def __init__(self, dim: int, d_text: int, heads: int, ffn_mult: float, dropout: float,
-                 robot_dim: int) -> None:
+                 robot: tuple[int, ...]) -> None:
         super().__init__()
+        self.robot_dims = list(robot)  # the robot_obs dims of the robot token
+        robot_dim = len(robot)
         self.norm = Normalizer(FEATURES, "meanstd")
         self.robot_norm = Normalizer(robot_dim, "meanstd")
         self.embed = nn.Sequential(nn.Linear(FEATURES, dim), nn.SiLU(), nn.Linear(dim, dim))
@@ -67,12 +69,12 @@ class SceneObjects(nn.Module):
     def fit(self, scene_obs: torch.Tensor, robot_obs: torch.Tensor) -> None:
         """The standardisers' statistics from the training clips' states."""
         self.norm.fit(object_features(scene_obs, robot_obs).flatten(0, 1))
-        self.robot_norm.fit(robot_obs)
+        self.robot_norm.fit(robot_obs[:, self.robot_dims])
 
     def forward(self, scene_obs: torch.Tensor, robot_obs: torch.Tensor, text: torch.Tensor,
                 noise: float = 0.0) -> torch.Tensor:
         x = self.norm.normalize(object_features(scene_obs, robot_obs))
-        r = self.robot_norm.normalize(robot_obs)
+        r = self.robot_norm.normalize(robot_obs[:, self.robot_dims])
         if noise > 0:  # policy.state_noise (training only; the caller decides)
             x = x + torch.randn_like(x) * noise
             r = r + torch.randn_like(r) * noise

@@ -57,7 +57,10 @@ def _batch(p: Policy, b: int = B, seed: int = 0) -> dict[str, torch.Tensor]:
 
 
 @pytest.mark.parametrize("name, opts", [*((n, {}) for n in FUSIONS.names()),
-                                        ("state", {"scene_tokens": "objects"})])
+                                        ("state", {"scene_tokens": "objects"}),
+                                        ("state", {"scene_tokens": "objects",
+                                                   "robot_state": "tcp"}),
+                                        ("concat", {"robot_state": "tcp"})])
 def test_loss_and_sample(name: str, opts: dict[str, str]) -> None:
     p = _policy(name, tiny_cfg(**opts))
     batch = _batch(p)
@@ -113,7 +116,8 @@ def test_needs_statistics_and_inputs() -> None:
 
 @pytest.mark.parametrize("name, opts", [("concat", {}), ("none", {}),
                                         ("state", {"scene_relative": True, "scene_text": True}),
-                                        ("state", {"scene_tokens": "objects"})])
+                                        ("state", {"scene_tokens": "objects"}),
+                                        ("none", {"robot_state": "tcp"})])
 def test_save_load_round_trip(name: str, opts: dict[str, bool], tmp_path: Path) -> None:
     p = _policy(name, tiny_cfg(**opts)).eval()
     batch = _batch(p)
@@ -232,6 +236,24 @@ def test_state_noise_only_in_training(tokens: str) -> None:
     assert not torch.allclose(noisy.tokens, clean.tokens)
     p.eval()
     assert torch.equal(p.condition(b).state, clean.state)
+
+
+def test_robot_state_tcp_ignores_the_arm_joints() -> None:
+    """robot_state: tcp reads the TCP pose and the gripper (dims 0-6, 14), never the joints."""
+    from mowm.policy.normalize import ROBOT_TCP
+
+    for name, opts in (("concat", {}), ("state", {"scene_tokens": "objects"})):
+        p = _policy(name, tiny_cfg(robot_state="tcp", **opts)).eval()
+        b = _batch(p)
+        assert p.state_norm.dim == len(ROBOT_TCP)
+        g = lambda: torch.Generator().manual_seed(1)  # noqa: E731
+        want = p.sample(b, generator=g())
+        joints = dict(b, robot_obs=b["robot_obs"].clone())
+        joints["robot_obs"][:, 7:14] += 3.0
+        assert torch.equal(p.sample(joints, generator=g()), want), name
+        tcp = dict(b, robot_obs=b["robot_obs"].clone())
+        tcp["robot_obs"][:, 0] += 3.0
+        assert not torch.equal(p.sample(tcp, generator=g()), want), name
 
 
 def test_object_tokens_bind_the_named_block() -> None:

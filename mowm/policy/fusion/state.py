@@ -28,7 +28,7 @@ import torch
 from torch import nn
 
 from mowm.policy.fusion import FUSIONS, ROBOT_OBS_DIM, SCENE_OBS_DIM, Fusion
-from mowm.policy.normalize import SCENE_ANGLES, Normalizer, angle_features
+from mowm.policy.normalize import SCENE_ANGLES, Normalizer, angle_features, robot_dims
 from mowm.policy.scene_objects import SceneObjects
 
 HIDDEN = 256
@@ -47,7 +47,7 @@ class StateFusion(Fusion):
         if cfg.scene_tokens == "objects":
             self.needs_robot = self.needs_text = True
             self.objects = SceneObjects(cfg.dim, d_text, cfg.fusion_heads, cfg.ffn_mult,
-                                        cfg.dropout, ROBOT_OBS_DIM)
+                                        cfg.dropout, robot_dims(cfg.robot_state, ROBOT_OBS_DIM))
             self.out_tokens = SceneObjects.tokens
             return
         self.objects = None
