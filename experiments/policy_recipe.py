@@ -85,6 +85,8 @@ ARMS: dict[str, str] = {
                             "robot_state: tcp",
     "b256_lr1e-3_1500_obj_tcp": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                                 "scene_tokens: objects, robot_state: tcp",
+    "b256_lr1e-3_1500_obj_yaw": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                                "scene_tokens: objects, scene_yaw: true",
 }
 FIT_CLIPS = 256
 

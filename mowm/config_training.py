@@ -174,6 +174,7 @@ class PolicyConfig(TrainSection):
     # gripper width and command: no arm joints; mowm.policy.normalize.ROBOT_TCP)
     scene_tokens: str = "mlp"  # `state`: mlp (one MLP on scene_obs) | objects (a token per
     # block and fixture, text-modulated, with self-attention: mowm.policy.fusion.state)
+    scene_yaw: bool = False  # `state` objects: each block's yaw relative to the TCP's (sin, cos)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -200,6 +201,8 @@ class PolicyConfig(TrainSection):
             raise ParamsError(f"policy.robot_state: {self.robot_state!r} is not full|tcp")
         if self.scene_tokens not in ("mlp", "objects"):
             raise ParamsError(f"policy.scene_tokens: {self.scene_tokens!r} is not mlp|objects")
+        if self.scene_yaw and self.scene_tokens != "objects":
+            raise ParamsError("policy.scene_yaw: needs policy.scene_tokens: objects")
         if self.state_noise < 0:
             raise ParamsError(f"policy.state_noise: {self.state_noise} must be >= 0")
         if self.text_noise < 0:

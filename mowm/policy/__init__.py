@@ -42,11 +42,12 @@ FORMAT = "mowm-policy/1"
 ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "head_depth",
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
              "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
-             "angles", "scene_relative", "scene_text", "scene_tokens", "robot_state")
+             "angles", "scene_relative", "scene_text", "scene_tokens", "scene_yaw",
+             "robot_state")
 # keys a model saved before they existed lacks
 ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
                  "angles": "raw", "scene_relative": False, "scene_text": False,
-                 "scene_tokens": "mlp", "robot_state": "full"}
+                 "scene_tokens": "mlp", "scene_yaw": False, "robot_state": "full"}
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 

@@ -3,7 +3,8 @@ diagnostic): one token per block and per fixture instead of one MLP over ``scene
 
 Each object k of :data:`OBJECTS` becomes the feature vector [one-hot(k), pose, pose - TCP,
 state]: the three blocks their pose (xyz + Euler angles) and their position relative to the TCP
-(``robot_obs[:3]``), the six fixtures their joint or light state (``scene_obs[0:6]``; their
+(``robot_obs[:3]``) (with ``policy.scene_yaw`` also their yaw relative to the TCP's, see
+:func:`object_features`), the six fixtures their joint or light state (``scene_obs[0:6]``; their
 position is the scene's layout, which ``scene_obs`` does not hold). The features are
 standardised (statistics of the training clips over all tokens), embedded by one shared MLP,
 modulated by the instruction (FiLM: ``h * (1 + scale(text)) + shift(text)``, so the token of
@@ -30,20 +31,32 @@ FIXTURES = (("slider", 0), ("drawer", 1), ("button", 2), ("switch", 3), ("lightb
             ("led", 5))  # scene_obs index of the state
 OBJECTS = tuple(name for name, _ in BLOCKS + FIXTURES)
 FEATURES = len(OBJECTS) + 6 + 3 + 1  # one-hot, pose, pose - TCP, state
+YAW_FEATURES = 2  # with ``yaw``: sin, cos of 2 (block yaw - TCP yaw)
 LAYERS = 2
+TCP_YAW, BLOCK_YAW = 5, 5  # robot_obs / a block's pose: the Euler z angle
 
 
-def object_features(scene_obs: torch.Tensor, robot_obs: torch.Tensor) -> torch.Tensor:
-    """[B, 24], [B, 15] -> [B, K, FEATURES] (see the module docstring)."""
+def object_features(scene_obs: torch.Tensor, robot_obs: torch.Tensor,
+                    yaw: bool = False) -> torch.Tensor:
+    """[B, 24], [B, 15] -> [B, K, FEATURES (+ YAW_FEATURES)] (see the module docstring).
+
+    With ``yaw`` each block token also gets sin and cos of 2 (block yaw - TCP yaw): the
+    gripper's alignment with the block's sides (a parallel grasp repeats every pi), free of the
+    wrap of both Euler angles at +-pi, which the expert's grasp yaws cross (mowm.sim.skills:
+    YAW_CENTER = 3 pi / 4, +- pi / 2)."""
     b, k = scene_obs.shape[0], len(OBJECTS)
-    feats = scene_obs.new_zeros(b, k, FEATURES)
+    feats = scene_obs.new_zeros(b, k, FEATURES + (YAW_FEATURES if yaw else 0))
     feats[:, :, :k] = torch.eye(k, dtype=scene_obs.dtype, device=scene_obs.device)
     for i, (_, start) in enumerate(BLOCKS):
         pose = scene_obs[:, start:start + 6]
         feats[:, i, k:k + 6] = pose
         feats[:, i, k + 6:k + 9] = pose[:, :3] - robot_obs[:, :3]
+        if yaw:
+            d = 2 * (pose[:, BLOCK_YAW] - robot_obs[:, TCP_YAW])
+            feats[:, i, FEATURES] = torch.sin(d)
+            feats[:, i, FEATURES + 1] = torch.cos(d)
     for j, (_, idx) in enumerate(FIXTURES):
-        feats[:, len(BLOCKS) + j, -1] = scene_obs[:, idx]
+        feats[:, len(BLOCKS) + j, FEATURES - 1] = scene_obs[:, idx]
     return feats
 
 
@@ -53,13 +66,14 @@ class SceneObjects(nn.Module):
     tokens = 1 + len(OBJECTS)
 
     def __init__(self, dim: int, d_text: int, heads: int, ffn_mult: float, dropout: float,
-                 robot: tuple[int, ...]) -> None:
+                 robot: tuple[int, ...], yaw: bool = False) -> None:
         super().__init__()
         self.robot_dims = list(robot)  # the robot_obs dims of the robot token
-        robot_dim = len(robot)
-        self.norm = Normalizer(FEATURES, "meanstd")
+        self.yaw = yaw
+        robot_dim, width = len(robot), FEATURES + (YAW_FEATURES if yaw else 0)
+        self.norm = Normalizer(width, "meanstd")
         self.robot_norm = Normalizer(robot_dim, "meanstd")
-        self.embed = nn.Sequential(nn.Linear(FEATURES, dim), nn.SiLU(), nn.Linear(dim, dim))
+        self.embed = nn.Sequential(nn.Linear(width, dim), nn.SiLU(), nn.Linear(dim, dim))
         self.film = nn.Sequential(nn.LayerNorm(d_text), nn.Linear(d_text, 2 * dim))
         self.robot = nn.Sequential(nn.Linear(robot_dim, dim), nn.SiLU(), nn.Linear(dim, dim))
         self.blocks = nn.ModuleList(EncoderBlock(dim, heads, int(ffn_mult * dim), dropout)
@@ -68,12 +82,12 @@ class SceneObjects(nn.Module):
 
     def fit(self, scene_obs: torch.Tensor, robot_obs: torch.Tensor) -> None:
         """The standardisers' statistics from the training clips' states."""
-        self.norm.fit(object_features(scene_obs, robot_obs).flatten(0, 1))
+        self.norm.fit(object_features(scene_obs, robot_obs, self.yaw).flatten(0, 1))
         self.robot_norm.fit(robot_obs[:, self.robot_dims])
 
     def forward(self, scene_obs: torch.Tensor, robot_obs: torch.Tensor, text: torch.Tensor,
                 noise: float = 0.0) -> torch.Tensor:
-        x = self.norm.normalize(object_features(scene_obs, robot_obs))
+        x = self.norm.normalize(object_features(scene_obs, robot_obs, self.yaw))
         r = self.robot_norm.normalize(robot_obs[:, self.robot_dims])
         if noise > 0:  # policy.state_noise (training only; the caller decides)
             x = x + torch.randn_like(x) * noise
@@ -87,4 +101,4 @@ class SceneObjects(nn.Module):
         return self.out_norm(h).unsqueeze(1)
 
 
-__all__ = ["FEATURES", "OBJECTS", "SceneObjects", "object_features"]
+__all__ = ["FEATURES", "OBJECTS", "YAW_FEATURES", "SceneObjects", "object_features"]

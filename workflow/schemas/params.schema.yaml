@@ -221,6 +221,7 @@ properties:
       scene_relative: {type: boolean}
       scene_text: {type: boolean}
       scene_tokens: {type: string, enum: [mlp, objects]}
+      scene_yaw: {type: boolean}
       robot_state: {type: string, enum: [full, tcp]}
       ffn_mult: {type: number, exclusiveMinimum: 0}
       dropout: {type: number, minimum: 0, maximum: 1}

@@ -47,7 +47,8 @@ class StateFusion(Fusion):
         if cfg.scene_tokens == "objects":
             self.needs_robot = self.needs_text = True
             self.objects = SceneObjects(cfg.dim, d_text, cfg.fusion_heads, cfg.ffn_mult,
-                                        cfg.dropout, robot_dims(cfg.robot_state, ROBOT_OBS_DIM))
+                                        cfg.dropout, robot_dims(cfg.robot_state, ROBOT_OBS_DIM),
+                                        yaw=cfg.scene_yaw)
             self.out_tokens = SceneObjects.tokens
             return
         self.objects = None
