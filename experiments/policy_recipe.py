@@ -87,6 +87,8 @@ ARMS: dict[str, str] = {
                                 "scene_tokens: objects, robot_state: tcp",
     "b256_lr1e-3_1500_obj_yaw": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                                 "scene_tokens: objects, scene_yaw: true",
+    "b256_lr1e-3_1500_obj_para": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                                 "scene_tokens: objects, paraphrases: true, text_noise: 0.3",
 }
 FIT_CLIPS = 256
 
