@@ -12,6 +12,8 @@ and data/features + models/ for the world-model variants), in ``<work>/<arm>/``.
 * ``tasks``: ``mowm eval-tasks`` (the default params: every task, seen scenes in turn);
 * ``tasks_train``: the same starts with each task's first training phrase
   (``eval_tasks.phrase: train``): task success without language generalisation;
+* ``tasks_snap``: the same starts with the evaluation phrases, each replaced by its nearest
+  training instruction (``policy.instruction_snap``, no retraining);
 * ``chains``: ``mowm rollout-policy --split seen`` (seen chains, ``--seeds`` x ``--chains``).
 
 One JSON row per arm goes to ``--out``; ``--summary`` prints the table. Arms are named in
@@ -198,6 +200,14 @@ def run_arm(args: argparse.Namespace, arm: str, seed: int) -> dict[str, Any]:
                                           overlays=("phrase_train.yaml",)), 1)
         t = json.loads((out / "results.json").read_text())
         row["task_success_train_phrase"] = t["task_success"]
+    if "tasks_snap" in args.measure:  # the evaluation phrases snapped to training ones
+        (d / "snap.yaml").write_text("policy: {instruction_snap: true}\n")
+        out = d / "tasks_snap"
+        row["tasks_snap_s"] = round(mowm(d, "eval-tasks", "--variant", args.variant, "--out",
+                                         str(out), "--no-progress",
+                                         overlays=("snap.yaml",)), 1)
+        t = json.loads((out / "results.json").read_text())
+        row["task_success_snap"] = t["task_success"]
     if "chains" in args.measure:
         out = d / "seen"
         row["chains_s"] = round(mowm(d, "rollout-policy", "--variant", args.variant, "--split",

@@ -170,6 +170,8 @@ class PolicyConfig(TrainSection):
     # robot state (and the `state` variant's scene state)
     scene_relative: bool = False  # `state`: the blocks' positions relative to the TCP as inputs
     scene_text: bool = False  # `state`: the instruction as an input of the scene MLP
+    instruction_snap: bool = False  # rollouts only: an unseen instruction is replaced by the
+    # nearest training instruction (pooled-embedding cosine; mowm.policy.instructions)
     robot_state: str = "full"  # robot_obs dims the policy reads: full (15) | tcp (TCP pose,
     # gripper width and command: no arm joints; mowm.policy.normalize.ROBOT_TCP)
     scene_tokens: str = "mlp"  # `state`: mlp (one MLP on scene_obs) | objects (a token per

@@ -7,9 +7,10 @@ cache the policy trained on), the policy samples an action chunk (DDIM), and the
 ``policy.execute_steps`` actions are executed, the gripper snapped to CALVIN's exact +-1.
 The world models run in ``features.precision`` (as the cache did), the policy in
 ``policy.precision`` (as it trained; each falls back on ``base.precision``).
-The sampler's noise is seeded from ``base.seed``, the evaluation's sequences seed (a rollout
-seed, :mod:`mowm.eval.seeded`) and the robot state, so a chain's outcome does not depend on
-which worker runs it.
+With ``policy.instruction_snap`` an unseen instruction is replaced by the nearest training one
+first (:mod:`mowm.policy.instructions`). The sampler's noise is seeded from ``base.seed``, the
+evaluation's sequences seed (a rollout seed, :mod:`mowm.eval.seeded`) and the robot state, so a
+chain's outcome does not depend on which worker runs it.
 
 Registered in :data:`mowm.eval.policy.POLICIES` as ``mowm_<variant>`` for every fusion variant;
 the model is ``<policy.out>/<profile>/<variant>/``.
@@ -55,6 +56,13 @@ class MoWMPlanner:
         if stale:
             raise ValueError(f"{policy_dir(params, variant)}: trained on other world models "
                              f"({stale}); rerun cache-features and train-policy")
+        self.snap = None
+        if params.policy.instruction_snap:  # unseen phrasings -> the nearest training one
+            from mowm.paths import clips_split
+            from mowm.policy.instructions import InstructionSnap, training_instructions
+
+            self.snap = InstructionSnap(self.wm.text, training_instructions(
+                clips_split(params, "training")))
         self.precision = stage_precision(params.base, params.policy)
         self.device = device
         self.execute = params.policy.execute_steps
@@ -74,6 +82,9 @@ class MoWMPlanner:
         """A fresh action chunk [chunk, 7] for ``obs`` under ``instruction``."""
         from mowm.data.clips import resize_image
         from mowm.train.precision import precision
+
+        if self.snap is not None:
+            instruction = self.snap(instruction)
 
         robot_obs = np.asarray(obs["robot_obs"], dtype=np.float32)
         batch: dict[str, torch.Tensor] = {}
@@ -102,14 +113,16 @@ def _factory(variant: str) -> Callable[[Any, Params], MoWMPlanner]:
         return MoWMPlanner(env, params, variant)
 
     def identity(params: Params) -> str:
-        """What decides a chain besides the code: the trained policy's files. The policy is
+        """What decides a chain besides the code: the trained policy's files (and whether
+        instructions are snapped). The policy is
         loaded once here, so a broken one fails with its file named before any results file
         is opened."""
         from mowm.policy import load_policy
         from mowm.policy.features import model_hash
 
         load_policy(policy_dir(params, variant), "cpu")
-        return model_hash(policy_dir(params, variant))
+        snap = "+instruction_snap" if params.policy.instruction_snap else ""
+        return model_hash(policy_dir(params, variant)) + snap
 
     make.needs_images = variant_needs_images(variant)  # type: ignore[attr-defined]
     make.identity = identity  # type: ignore[attr-defined]

@@ -38,11 +38,12 @@ class TrainConfig:
     ema: float = 0.0  # decay of the EMA weights evaluated and saved (mowm.train.ema); 0: none
 
     #: fields that may change between a killed run and its resume: they do not change the
-    #: trained weights (pretrain_encoder's probe_* keys only score the result)
+    #: trained weights (pretrain_encoder's probe_* keys only score the result, and
+    #: policy.instruction_snap only changes rollouts)
     RESUME_FREE: ClassVar[tuple[str, ...]] = ("checkpoint_every", "keep_checkpoints",
                                               "log_every", "num_workers", "threads",
                                               "probe_frames", "probe_ridge",
-                                              "probe_random_seeds")
+                                              "probe_random_seeds", "instruction_snap")
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "checkpoint_every", "log_every"):

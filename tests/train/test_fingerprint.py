@@ -43,3 +43,9 @@ def test_settings_params_shapes_and_data_change_it() -> None:
 def test_jsonable_config_is_plain_json() -> None:
     doc = jsonable_config(TrainConfig(steps=3))
     assert doc["steps"] == 3 and doc["betas"] == [0.9, 0.999]
+
+
+def test_instruction_snap_is_a_rollout_setting() -> None:
+    cfg = TrainConfig(steps=10)
+    assert _fp(cfg, {"policy": {"lr": 1.0, "instruction_snap": True}}) == _fp(
+        cfg, {"policy": {"lr": 1.0, "instruction_snap": False}})

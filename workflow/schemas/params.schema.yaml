@@ -223,6 +223,7 @@ properties:
       scene_tokens: {type: string, enum: [mlp, objects]}
       scene_yaw: {type: boolean}
       robot_state: {type: string, enum: [full, tcp]}
+      instruction_snap: {type: boolean}
       ffn_mult: {type: number, exclusiveMinimum: 0}
       dropout: {type: number, minimum: 0, maximum: 1}
       diffusion_steps_train: {type: integer, minimum: 1}
