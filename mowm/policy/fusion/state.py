@@ -17,7 +17,10 @@ Neither moved task success beyond the seed spread (experiments/results/policy_re
 session 10: 0.049 and 0.098 against the default's 0.088 / 0.078). ``policy.scene_tokens:
 objects`` replaces the MLP by object tokens (:mod:`mowm.policy.scene_objects`: a token per block
 and fixture, text-modulated, with a robot token and self-attention; ``1 + K`` tokens instead of
-``N_s``); the two options above do not apply to it. The diagnostic bounds what
+``N_s``); the two options above do not apply to it. It fits new block layouts better (held-out
+R^2 0.68-0.73 against 0.43-0.52) and solves more starts with a training phrase, but it
+overfits the exact phrases (session 11 in experiments/results/policy_recipe.md; pair it with
+``policy.instruction_snap``). The diagnostic bounds what
 the head, the data and the controller allow: if this row fails, the problem is data or
 control, not vision or the world models.
 """
