@@ -206,6 +206,7 @@ stages:
         - mowm/policy/denoisers.py
         - mowm/policy/features.py
         - mowm/policy/head.py
+        - mowm/policy/instructions.py
         - mowm/policy/normalize.py
         - mowm/policy/scene_objects.py
         - mowm/policy/train.py

@@ -89,12 +89,13 @@ def test_probe_settings_rescore_without_retraining(tmp_path: Path, tiny_clips: P
     ckpts = tmp_path / "checkpoints" / "pretrain_encoder"
     extra = "pretrain_encoder: {out: %s, probe_random_seeds: 3}\n" % (tmp_path / "models")
     assert main(_argv(_overlay(tmp_path, tiny_clips, extra))) == 0
-    assert [p.name for p in ckpts.iterdir()] == ["smoke"]
+    runs = lambda: sorted(p.name for p in ckpts.iterdir() if p.name != ".smoke.lock")  # noqa: E731
+    assert runs() == ["smoke"]
     assert (out / "model.safetensors").read_bytes() == weights
     assert len(json.loads((out / "probe.json").read_text())["random_seeds"]["r2"]) == 3
     extra = "pretrain_encoder: {out: %s, mask_ratio: 0.5}\n" % (tmp_path / "models")
     assert main(_argv(_overlay(tmp_path, tiny_clips, extra))) == 0
-    assert sorted(p.name for p in ckpts.iterdir())[1].startswith("smoke.superseded-")
+    assert runs()[1].startswith("smoke.superseded-")
 
 
 def test_failure_leaves_no_output_dir(tmp_path: Path, tiny_clips: Path,
