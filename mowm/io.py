@@ -88,6 +88,7 @@ def atomic_dir(final_path: str | os.PathLike[str], *, overwrite: bool = False) -
 
     check()
     final.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale(final)  # what killed runs (dead pids) left beside it
     tmp = final.parent / f".{final.name}.tmp-{os.getpid()}"
     if os.path.lexists(tmp):  # stale leftover of a killed run with our pid
         shutil.rmtree(tmp)
@@ -142,11 +143,18 @@ def pid_alive(pid: int) -> bool:
 
 
 def remove_stale(final: Path) -> None:
-    """Remove temp / old siblings of ``final`` left by killed runs (their pid is gone)."""
+    """Remove temp / old siblings of ``final`` left by killed runs (their pid is gone), saying
+    so on stderr; a live process's are never touched."""
+    import sys
+
     pattern = re.compile(rf"\.{re.escape(final.name)}\.(?:tmp|old)-(\d+)")
+    if not final.parent.is_dir():
+        return
     for p in final.parent.iterdir():
         m = pattern.fullmatch(p.name)
         if m and (int(m[1]) == os.getpid() or not pid_alive(int(m[1]))):
+            if int(m[1]) != os.getpid():
+                print(f"{p}: removed, left by a killed run (pid {m[1]})", file=sys.stderr)
             shutil.rmtree(p, ignore_errors=True)
 
 

@@ -73,3 +73,14 @@ def test_lock_of_a_killed_holder_is_free(tmp_path: Path) -> None:
         holder.kill()
         holder.wait()
     hold_lock(path, "x").close()  # kill -9 released it
+
+
+def test_atomic_dir_sweeps_what_killed_runs_left(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture) -> None:
+    final = tmp_path / "clips"
+    dead = tmp_path / f".clips.tmp-{_dead_pid()}"
+    (dead / "half").mkdir(parents=True)
+    with atomic_dir(final) as tmp:
+        (tmp / "whole").write_text("x")
+    assert not dead.exists() and [p.name for p in tmp_path.iterdir()] == ["clips"]
+    assert f"{dead}: removed, left by a killed run" in capsys.readouterr().err

@@ -18,7 +18,6 @@ import fcntl
 import json
 import multiprocessing as mp
 import os
-import re
 import shutil
 import sys
 import time
@@ -42,6 +41,7 @@ from mowm.data.calvin import (
     is_complete,
 )
 from mowm.data.play import EpisodeConfig, Job, lang_windows, mean_task_steps, record_job
+from mowm.io import remove_stale
 
 DONE_FILE = "DONE.json"
 STAGING_MARK = "STAGING.json"
@@ -162,23 +162,6 @@ def _open_staging(staging: Path, root: Path) -> Any:
     return lock
 
 
-def _clean_stale_tmp(root: Path) -> None:
-    """Remove temp dirs that a killed assembly (a dead pid) left next to ``root``."""
-    pattern = re.compile(rf"^\.{re.escape(root.name)}\.(tmp|old)-(\d+)$")
-    if not root.parent.is_dir():
-        return
-    for p in root.parent.iterdir():
-        m = pattern.match(p.name)
-        if m and p.is_dir() and int(m.group(2)) != os.getpid():
-            try:
-                os.kill(int(m.group(2)), 0)
-            except ProcessLookupError:
-                shutil.rmtree(p, ignore_errors=True)
-            except PermissionError:
-                pass
-
-
-# ------------------------------------------------------------------------------ assembly
 def _link(src: Path, dst: Path) -> None:
     try:
         os.link(src, dst)
@@ -307,7 +290,7 @@ def generate(params: Params, root: str | os.PathLike[str] | None = None,
     jobs = plan_jobs(params)
     cfg = episode_config(params)
     workers = int(workers if workers is not None else params.data.workers)
-    _clean_stale_tmp(root)
+    remove_stale(root)  # temp dirs of killed assemblies (dead pids), with a message
     lock = _open_staging(staging, root)
     try:
         records = {j: r for j in jobs if (r := load_done(staging / j.name, j, cfg)) is not None}
