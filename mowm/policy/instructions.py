@@ -9,9 +9,10 @@ nearest training phrase of 31 of the 34 evaluation phrases belongs to the right 
 (experiments/data_language_stats.py); the other three go to a sibling task (close_drawer ->
 open_drawer, place_in_drawer -> push_into_drawer, turn_on_lightbulb -> turn_off_lightbulb).
 
-Why: the `state` policy with object tokens solves 0.186 of the single-task starts with a
-training phrase of each task and 0.088 with the evaluation phrase (experiments/results/
-policy_recipe.md, session 11): the text modulation overfits the exact phrases it saw.
+Why: the `state` policy with object tokens solves 0.169 of the single-task starts with a
+training phrase of each task and 0.054 with the evaluation phrase, 0.130 with it snapped (means
+of four arms; experiments/results/policy_recipe.md, session 11): the text modulation overfits
+the exact phrases it saw.
 """
 
 from __future__ import annotations
