@@ -192,22 +192,20 @@ def run_arm(args: argparse.Namespace, arm: str, seed: int) -> dict[str, Any]:
                                     str(out), "--no-progress"), 1)
         t = json.loads((out / "results.json").read_text())
         row["task_success"], row["task_starts"] = t["task_success"], t["starts"]
-    if "tasks_train" in args.measure:  # the same starts with the tasks' training phrases
-        (d / "phrase_train.yaml").write_text("eval_tasks: {phrase: train}\n")
-        out = d / "tasks_train"
-        row["tasks_train_s"] = round(mowm(d, "eval-tasks", "--variant", args.variant, "--out",
-                                          str(out), "--no-progress",
-                                          overlays=("phrase_train.yaml",)), 1)
-        t = json.loads((out / "results.json").read_text())
-        row["task_success_train_phrase"] = t["task_success"]
-    if "tasks_snap" in args.measure:  # the evaluation phrases snapped to training ones
-        (d / "snap.yaml").write_text("policy: {instruction_snap: true}\n")
-        out = d / "tasks_snap"
-        row["tasks_snap_s"] = round(mowm(d, "eval-tasks", "--variant", args.variant, "--out",
-                                         str(out), "--no-progress",
-                                         overlays=("snap.yaml",)), 1)
-        t = json.loads((out / "results.json").read_text())
-        row["task_success_snap"] = t["task_success"]
+    # the same starts with the tasks' training phrases, and with the evaluation phrases
+    # snapped to training ones: (measure, overlay file, its text, row key)
+    for measure, name, text, key in (
+            ("tasks_train", "phrase_train.yaml", "eval_tasks: {phrase: train}\n",
+             "task_success_train_phrase"),
+            ("tasks_snap", "snap.yaml", "policy: {instruction_snap: true}\n",
+             "task_success_snap")):
+        if measure in args.measure:
+            (d / name).write_text(text)
+            out = d / measure
+            row[f"{measure}_s"] = round(mowm(d, "eval-tasks", "--variant", args.variant,
+                                             "--out", str(out), "--no-progress",
+                                             overlays=(name,)), 1)
+            row[key] = json.loads((out / "results.json").read_text())["task_success"]
     if "chains" in args.measure:
         out = d / "seen"
         row["chains_s"] = round(mowm(d, "rollout-policy", "--variant", args.variant, "--split",
