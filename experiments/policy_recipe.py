@@ -91,6 +91,11 @@ ARMS: dict[str, str] = {
                                 "scene_tokens: objects, scene_yaw: true",
     "b256_lr1e-3_1500_obj_para": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                                  "scene_tokens: objects, paraphrases: true, text_noise: 0.3",
+    # session 12: the controller's commanded pose as a state input (policy.commanded_pose)
+    "b256_lr1e-3_1500_cmd": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                            "commanded_pose: true",
+    "b256_lr1e-3_1500_obj_cmd": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                                "scene_tokens: objects, commanded_pose: true",
 }
 FIT_CLIPS = 256
 

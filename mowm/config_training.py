@@ -177,6 +177,8 @@ class PolicyConfig(TrainSection):
     scene_tokens: str = "mlp"  # `state`: mlp (one MLP on scene_obs) | objects (a token per
     # block and fixture, text-modulated, with self-attention: mowm.policy.fusion.state)
     scene_yaw: bool = False  # `state` objects: each block's yaw relative to the TCP's (sin, cos)
+    commanded_pose: bool = False  # the controller's commanded TCP pose minus the measured one
+    # as a state input: the pose CALVIN's relative actions add to (mowm.policy.normalize)
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -16,7 +16,9 @@ the window start is what CALVIN labels; ``in_window`` in the index says whether 
 On disk, per split, ``<clips.root>/<profile>/<split>/``:
 
 * ``frames.npy``: uint8 ``[F, H, W, 3]`` of exactly the frames the clips use (memory-mappable);
-* ``index.npz``: per frame row ``frame_ids``, ``robot_obs``, ``scene_obs``; per clip
+* ``index.npz``: per frame row ``frame_ids``, ``robot_obs``, ``scene_obs``, ``target_obs``
+  (the controller's commanded TCP pose before the frame's action, xyz + euler: the previous
+  frame's absolute ``actions``, the measured TCP at an episode's first frame); per clip
   ``clip_frame_ids`` / ``clip_frame_rows`` ``[N, T+1]``, ``action_slice`` ``[N, 2]`` (source
   frame ids, stop exclusive), ``actions`` ``[N, chunk, 7]``, ``lang_index``, ``episode``,
   ``in_window``;
@@ -143,14 +145,24 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
     robot_obs = np.zeros((len(frame_ids), ROBOT_OBS_DIM), np.float32)
     scene_obs = np.zeros((len(frame_ids), SCENE_OBS_DIM), np.float32)
     rel = np.zeros((len(action_ids), 7), np.float32)
-    wanted = np.union1d(frame_ids, action_ids)
+    # the controller's commanded pose before frame k's action: frame k-1's absolute action,
+    # the measured TCP at an episode's first frame (a reset sets the target there)
+    ep_starts = np.sort(split.ep_start_end_ids[:, 0])
+    first = ep_starts[np.searchsorted(ep_starts, frame_ids, side="right") - 1] == frame_ids
+    prev_ids = frame_ids[~first] - 1
+    prev_actions: dict[int, np.ndarray] = {}
+    wanted = np.union1d(np.union1d(frame_ids, action_ids), prev_ids)
     source_shape: list[int] | None = None
     is_frame, is_action = np.isin(wanted, frame_ids), np.isin(wanted, action_ids)
+    is_prev = np.isin(wanted, prev_ids)
     r = a = 0
     for i, fid in enumerate(tqdm(wanted, desc=f"preprocess {split.path.name}", unit="frame",
                                  disable=not progress, leave=False)):
-        keys = ["rel_actions"] + (["rgb_static", "robot_obs", "scene_obs"] if is_frame[i] else [])
+        keys = (["rel_actions"] if is_action[i] else []) + (["actions"] if is_prev[i] else []) \
+            + (["rgb_static", "robot_obs", "scene_obs"] if is_frame[i] else [])
         f = split.frame(int(fid), keys)
+        if is_prev[i]:
+            prev_actions[int(fid)] = np.asarray(f["actions"], np.float32)[:6]
         if is_frame[i]:
             img = f["rgb_static"]
             if source_shape is None:
@@ -167,10 +179,13 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
             a += 1
     store.flush()
     del store
+    target_obs = robot_obs[:, :6].copy()
+    for row in np.flatnonzero(~first):
+        target_obs[row] = prev_actions[int(frame_ids[row]) - 1]
     act_rows = np.searchsorted(action_ids, plan.action_start)[:, None] + np.arange(chunk)
     save_npz(out / INDEX_FILE, {
         "frame_ids": frame_ids, "robot_obs": robot_obs, "scene_obs": scene_obs,
-        "clip_frame_ids": plan.frame_ids, "clip_frame_rows": rows.astype(np.int64),
+        "target_obs": target_obs, "clip_frame_ids": plan.frame_ids, "clip_frame_rows": rows.astype(np.int64),
         "action_slice": np.stack([plan.action_start, plan.action_start + chunk], axis=1),
         "actions": rel[act_rows], "lang_index": plan.lang_index, "episode": plan.episode,
         "in_window": plan.in_window,

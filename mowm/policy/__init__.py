@@ -10,6 +10,9 @@
   (:meth:`Policy.needs`), others may be absent or ``None``;
 * ``scene_obs`` [B, 24] (raw, the privileged scene state): for the ``state`` diagnostic;
 * ``text_pooled`` [B, D_text] and ``robot_obs`` [B, 15] (raw): always;
+* ``target_obs`` [B, 6] (raw): the controller's commanded TCP pose (xyz, euler), with
+  ``policy.commanded_pose``: the head reads its offset from the measured TCP
+  (:func:`~mowm.policy.normalize.commanded_offset`), the state CALVIN's relative actions add to;
 * ``actions`` [B, chunk, 7] (raw ``rel_actions``): for :meth:`Policy.loss`.
 
 The world models' parameters are not part of the policy: features come in as tensors. Saved
@@ -33,6 +36,7 @@ from mowm.policy.normalize import (
     ROBOT_ANGLES,
     Normalizer,
     angle_features,
+    commanded_offset,
     robot_dims,
     snap_gripper,
 )
@@ -43,11 +47,12 @@ ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "hea
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
              "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
              "angles", "scene_relative", "scene_text", "scene_tokens", "scene_yaw",
-             "robot_state")
+             "robot_state", "commanded_pose")
 # keys a model saved before they existed lacks
 ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
                  "angles": "raw", "scene_relative": False, "scene_text": False,
-                 "scene_tokens": "mlp", "scene_yaw": False, "robot_state": "full"}
+                 "scene_tokens": "mlp", "scene_yaw": False, "robot_state": "full",
+                 "commanded_pose": False}
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 
@@ -76,7 +81,7 @@ class Policy(SavedModel):
                                    n_tokens=n_tokens, image_size=image_size)
         self.angles = ROBOT_ANGLES if cfg.angles == "sincos" else ()
         self.robot_dims = robot_dims(cfg.robot_state, state_dim)
-        state_in = len(self.robot_dims) + len(self.angles)
+        state_in = len(self.robot_dims) + len(self.angles) + (6 if cfg.commanded_pose else 0)
         self.head = DiffusionHead(cfg, cond_dim=cfg.dim, n_tokens=self.fusion.out_tokens,
                                   steps=T, state_dim=state_in, text_dim=d_text, chunk=chunk,
                                   action_dim=action_dim)
@@ -87,25 +92,37 @@ class Policy(SavedModel):
         """Batch keys the policy reads (besides ``actions`` for the loss): the fusion's
         inputs (:meth:`Fusion.needs`, which world models to run) plus the text and state."""
         own = self.fusion.needs()
-        return (*own, *(k for k in ("text_pooled", "robot_obs") if k not in own))
+        keys = ("text_pooled", "robot_obs") + (("target_obs",) if self.cfg.commanded_pose else ())
+        return (*own, *(k for k in keys if k not in own))
 
     def fit_statistics(self, actions: torch.Tensor, robot_obs: torch.Tensor,
-                       scene_obs: torch.Tensor | None = None) -> None:
+                       scene_obs: torch.Tensor | None = None,
+                       target_obs: torch.Tensor | None = None) -> None:
         """Normaliser statistics from the training clips (see
         :func:`mowm.policy.normalize.clip_statistics`); ``scene_obs`` for the variants that
-        read it (``state``)."""
+        read it (``state``), ``target_obs`` with ``policy.commanded_pose``
+        (:func:`~mowm.policy.normalize.clip_targets`)."""
         self.action_norm.fit(actions)
-        self.state_norm.fit(self.state_features(robot_obs))
+        self.state_norm.fit(self.state_features(robot_obs, target_obs))
         self.fusion.fit_statistics(scene_obs, robot_obs)
 
-    def state_features(self, robot_obs: torch.Tensor) -> torch.Tensor:
+    def state_features(self, robot_obs: torch.Tensor,
+                       target_obs: torch.Tensor | None = None) -> torch.Tensor:
         """``robot_obs`` as the head reads it (before normalising): its ``policy.robot_state``
-        dims (:func:`~mowm.policy.normalize.robot_dims`), and with ``policy.angles: sincos``
+        dims (:func:`~mowm.policy.normalize.robot_dims`), with ``policy.angles: sincos``
         the TCP's Euler angles as sines and cosines
-        (:func:`~mowm.policy.normalize.angle_features`)."""
-        if len(self.robot_dims) != robot_obs.shape[-1]:
-            robot_obs = robot_obs[..., list(self.robot_dims)]
-        return angle_features(robot_obs, self.angles) if self.angles else robot_obs
+        (:func:`~mowm.policy.normalize.angle_features`), and with ``policy.commanded_pose``
+        the commanded-minus-measured TCP pose (``target_obs``,
+        :func:`~mowm.policy.normalize.commanded_offset`) appended."""
+        x = robot_obs
+        if len(self.robot_dims) != x.shape[-1]:
+            x = x[..., list(self.robot_dims)]
+        x = angle_features(x, self.angles) if self.angles else x
+        if self.cfg.commanded_pose:
+            if target_obs is None:
+                raise ValueError("policy.commanded_pose: the batch needs 'target_obs'")
+            x = torch.cat([x, commanded_offset(robot_obs, target_obs).to(x.dtype)], dim=-1)
+        return x
 
     def condition(self, batch: Mapping[str, Any]) -> HeadCondition:
         """Phi_final of the fusion (eq. 4-6) plus the normalised state and the text."""
@@ -117,7 +134,8 @@ class Policy(SavedModel):
         if self.training and self.cfg.text_noise > 0:  # an augmentation for unseen phrasings
             noise = torch.randn_like(text)
             text = text + noise * (self.cfg.text_noise / text.shape[-1] ** 0.5)
-        state = self.state_norm.normalize(self.state_features(batch["robot_obs"]))
+        state = self.state_norm.normalize(self.state_features(batch["robot_obs"],
+                                                              batch.get("target_obs")))
         if self.training and self.cfg.state_noise > 0:  # an augmentation for unseen states
             state = state + torch.randn_like(state) * self.cfg.state_noise
         return HeadCondition(tokens=tokens, state=state, text=text)

@@ -4,8 +4,8 @@ Item ``i`` of :class:`PolicyClips` is the batch mapping :class:`mowm.policy.Poli
 ``phi_pixel`` / ``phi_latent`` (from :class:`~mowm.policy.features.FeatureCache`, only the
 streams asked for), ``frame`` [3, H, W] (the current frame; for variants that read it),
 ``text_pooled`` [D_text] (the instruction's pooled embedding), ``robot_obs`` [15],
-``scene_obs`` [24] (for variants that read it) and ``actions`` [chunk, 7] (raw
-``rel_actions``).
+``scene_obs`` [24] (for variants that read it), ``target_obs`` [6] (the commanded TCP pose,
+with ``policy.commanded_pose``) and ``actions`` [chunk, 7] (raw ``rel_actions``).
 
 With ``paraphrases`` (``policy.paraphrases``, training only) each draw of a clip takes the
 pooled embedding of a random one of the split's instructions for the clip's task (drawn from
@@ -45,6 +45,9 @@ class PolicyClips(Dataset):
             if missing:
                 raise ValueError(f"{features_dir}: no {missing} in the feature cache")
         self.streams = streams
+        if "target_obs" in self.needs and "target_obs" not in self.clips.index:
+            raise ValueError(f"{clips_dir}: the clips index has no target_obs (made before "
+                             "policy.commanded_pose existed): rerun `mowm preprocess`")
         self.n = len(self.clips) if limit is None else min(limit, len(self.clips))
         idx = self.clips.index
         lang = idx["lang_index"][self.clips.clips[:self.n]]
@@ -86,9 +89,10 @@ class PolicyClips(Dataset):
         }
         if "frame" in self.needs:
             item["frame"] = c["frames"][0]
-        if "scene_obs" in self.needs:
-            row = int(c["frame_rows"][0])
-            item["scene_obs"] = torch.from_numpy(self.clips.index["scene_obs"][row].copy())
+        for key in ("scene_obs", "target_obs"):
+            if key in self.needs:
+                row = int(c["frame_rows"][0])
+                item[key] = torch.from_numpy(self.clips.index[key][row].copy())
         assert self.features is not None or not self.streams
         for s in self.streams:
             item[s] = torch.from_numpy(np.asarray(self.features.arrays[s][i], dtype=np.float32))
@@ -113,8 +117,9 @@ class PolicyClips(Dataset):
             frames = np.empty((len(ix), *self.clips.frames.shape[1:]), dtype=np.uint8)
             frames[order] = self.clips.frames[rows[order, 0]]
             out["frame"] = torch.from_numpy(frames).permute(0, 3, 1, 2).float().div_(255.0)
-        if "scene_obs" in self.needs:
-            out["scene_obs"] = torch.from_numpy(idx["scene_obs"][rows[:, 0]].astype(np.float32))
+        for key in ("scene_obs", "target_obs"):
+            if key in self.needs:
+                out[key] = torch.from_numpy(idx[key][rows[:, 0]].astype(np.float32))
         assert self.features is not None or not self.streams
         for s in self.streams:
             out[s] = torch.from_numpy(np.asarray(self.features.arrays[s][ix], dtype=np.float32))

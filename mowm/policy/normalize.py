@@ -112,6 +112,32 @@ def clip_statistics(dataset: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Ten
     return actions.reshape(-1, actions.shape[-1]), robot_obs, scene_obs
 
 
+def clip_targets(dataset: Any) -> torch.Tensor:
+    """The commanded TCP poses ``target_obs`` [N, 6] of the current frames of a
+    :class:`~mowm.data.clips.ClipDataset`'s selected clips (``policy.commanded_pose``)."""
+    if "target_obs" not in dataset.index:
+        raise ValueError(f"{dataset.path}: the clips index has no target_obs (made before "
+                         "policy.commanded_pose existed): rerun `mowm preprocess`")
+    rows = dataset.index["clip_frame_rows"][dataset.clips, 0]
+    return torch.as_tensor(dataset.index["target_obs"][rows], dtype=torch.float32)
+
+
+def commanded_offset(robot_obs: torch.Tensor, target_obs: torch.Tensor) -> torch.Tensor:
+    """[..., 6]: the controller's commanded TCP pose minus the measured one, in action units
+    (position / ``MAX_REL_POS``, wrapped Euler angles / ``MAX_REL_ORN``).
+
+    CALVIN's relative actions are added to the previous *target* pose (``use_target_pose``),
+    which leads the measured TCP of ``robot_obs`` by 7 mm on average and 26 mm at the 90th
+    percentile on the default data (an action unit is 20 mm): without this offset the label
+    depends on a state the policy does not see (experiments/action_target_probe.py)."""
+    from mowm.sim.robot import MAX_REL_ORN, MAX_REL_POS
+
+    pos = (target_obs[..., :3] - robot_obs[..., :3]) / MAX_REL_POS
+    d = target_obs[..., 3:6] - robot_obs[..., 3:6]
+    orn = torch.remainder(d + torch.pi, 2 * torch.pi) - torch.pi
+    return torch.cat([pos, orn / MAX_REL_ORN], dim=-1)
+
+
 def robot_dims(mode: str, dim: int = 15) -> tuple[int, ...]:
     """The ``robot_obs`` dims a policy reads: all ``dim`` (``policy.robot_state: full``) or
     :data:`ROBOT_TCP` (``tcp``)."""
@@ -119,4 +145,5 @@ def robot_dims(mode: str, dim: int = 15) -> tuple[int, ...]:
 
 
 __all__ = ["ANGLE_MODES", "GRIPPER_DIM", "MODES", "ROBOT_ANGLES", "ROBOT_TCP", "SCENE_ANGLES",
-           "Normalizer", "angle_features", "clip_statistics", "robot_dims", "snap_gripper"]
+           "Normalizer", "angle_features", "clip_statistics", "clip_targets", "commanded_offset",
+           "robot_dims", "snap_gripper"]

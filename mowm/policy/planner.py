@@ -7,7 +7,8 @@ cache the policy trained on), the policy samples an action chunk (DDIM), and the
 ``policy.execute_steps`` actions are executed, the gripper snapped to CALVIN's exact +-1.
 The world models run in ``features.precision`` (as the cache did), the policy in
 ``policy.precision`` (as it trained; each falls back on ``base.precision``).
-With ``policy.instruction_snap`` an unseen instruction is replaced by the nearest training one
+With ``policy.commanded_pose`` the policy also reads the robot controller's target pose
+(:func:`commanded_pose`). With ``policy.instruction_snap`` an unseen instruction is replaced by the nearest training one
 first (:mod:`mowm.policy.instructions`). The sampler's noise is seeded from ``base.seed``, the
 evaluation's sequences seed (a rollout seed, :mod:`mowm.eval.seeded`) and the robot state, so a
 chain's outcome does not depend on which worker runs it.
@@ -30,6 +31,15 @@ from mowm.eval.policy import POLICIES
 from mowm.paths import POLICY_PREFIX as PREFIX
 from mowm.paths import policy_dir
 from mowm.policy.fusion import FUSIONS
+
+
+def commanded_pose(env: Any) -> np.ndarray:
+    """[6] float32: the controller's commanded TCP pose (xyz, euler) of ``env``'s robot, the
+    target CALVIN's relative actions are added to (``robot.target_pos`` / ``target_orn``, as
+    in calvin_env's Robot with ``use_target_pose``)."""
+    robot = env.robot
+    return np.concatenate([np.asarray(robot.target_pos, np.float64),
+                           np.asarray(robot.target_orn, np.float64)]).astype(np.float32)
 
 
 def variant_needs_images(variant: str) -> bool:
@@ -97,6 +107,8 @@ class MoWMPlanner:
             batch["scene_obs"] = torch.from_numpy(np.asarray(obs["scene_obs"], np.float32))[None]
         batch["text_pooled"] = self.wm.text_inputs([instruction])[2]
         batch["robot_obs"] = torch.from_numpy(robot_obs)[None]
+        if "target_obs" in self.policy.needs():  # the pose the next relative action adds to
+            batch["target_obs"] = torch.from_numpy(commanded_pose(self.env))[None]
         with precision(self.precision, self.device):
             chunk = self.policy.sample(batch, generator=self._generator(robot_obs), snap=True)
         return chunk[0].float().cpu().numpy().astype(np.float64)
@@ -133,4 +145,4 @@ def _factory(variant: str) -> Callable[[Any, Params], MoWMPlanner]:
 for _name in FUSIONS.names():
     POLICIES.register(f"{PREFIX}{_name}")(_factory(_name))
 
-__all__ = ["PREFIX", "MoWMPlanner", "variant_needs_images"]
+__all__ = ["PREFIX", "MoWMPlanner", "commanded_pose", "variant_needs_images"]

@@ -51,7 +51,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     from mowm.policy.data import PolicyClips, collate_batch
     from mowm.policy.features import FeatureCache, features_dir
     from mowm.policy.fusion import FUSIONS, check_variants
-    from mowm.policy.normalize import clip_statistics
+    from mowm.policy.normalize import clip_statistics, clip_targets
     from mowm.tracking import record_model
     from mowm.train import seed_everything
     from mowm.train.precision import stage_precision
@@ -81,7 +81,8 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
                         model.needs(), hashes=hashes, paraphrases=cfg.paraphrases)
     val = PolicyClips(clips_split(params, "validation"), features_dir(params, "validation"),
                       text, model.needs(), hashes=hashes, limit=cfg.eval_clips)
-    model.fit_statistics(*clip_statistics(train.clips))  # scene_obs: the `state` variant
+    targets = clip_targets(train.clips) if cfg.commanded_pose else None
+    model.fit_statistics(*clip_statistics(train.clips), target_obs=targets)
     val_batch = val.batch()
     n_params = sum(p.numel() for p in model.parameters())
     ev = LastEval(lambda m: evaluate(m, val_batch, cfg.execute_steps))

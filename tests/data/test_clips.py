@@ -91,6 +91,23 @@ def test_alignment_step_for_step(dataset: Path, tmp_path: Path) -> None:
     assert batch["frames"].shape == (4, CFG.T + 1, 3, 16, 16) and len(batch["task"]) == 4
 
 
+def test_target_obs_is_the_previous_commanded_pose(dataset: Path, tmp_path: Path) -> None:
+    """target_obs of frame k: frame k-1's absolute action inside an episode (``actions[0] =
+    k - 1, actions[1] = episode``), the measured TCP (robot_obs) at an episode's first frame."""
+    build_split(open_split(dataset, "training"), CFG, tmp_path / "training", source="x",
+                progress=False)
+    idx = load_index(tmp_path / "training")[0]
+    target, ids = idx["target_obs"], idx["frame_ids"]
+    assert target.shape == (len(ids), 6)
+    for row, k in enumerate(ids):
+        ep = next(e for e, (a, b) in enumerate(EPISODES) if a <= k <= b)
+        if k == EPISODES[ep][0]:
+            assert target[row].tolist() == [float(k), 0, 0, 0, 0, 0]  # robot_obs[:6]
+        else:
+            assert target[row].tolist() == [float(k - 1), float(ep), 0, 0, 0, 0]
+    assert 0 in ids and 40 in ids  # both kinds of rows occur
+
+
 def test_shorter_chunk(dataset: Path, tmp_path: Path) -> None:
     cfg = ClipsConfig(T=3, interval=2, stride=5, image_size=20, chunk=4)
     build_split(open_split(dataset, "training"), cfg, tmp_path / "s", source="x", progress=False)

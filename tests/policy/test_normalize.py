@@ -7,7 +7,14 @@ from pathlib import Path
 import pytest
 import torch
 
-from mowm.policy.normalize import GRIPPER_DIM, Normalizer, clip_statistics, snap_gripper
+from mowm.policy.normalize import (
+    GRIPPER_DIM,
+    Normalizer,
+    clip_statistics,
+    clip_targets,
+    commanded_offset,
+    snap_gripper,
+)
 
 
 def _data(seed: int = 0) -> torch.Tensor:
@@ -75,3 +82,29 @@ def test_clip_statistics(tiny_clips: Path) -> None:
     assert torch.equal(actions[:ds.chunk], ds[0]["actions"])
     n = Normalizer(7).fit(actions)
     assert n.normalize(actions).abs().max() <= 1.0 + 1e-6
+
+
+def test_commanded_offset_in_action_units() -> None:
+    """(target - tcp) / 0.02 m for the position, the wrapped euler difference / 0.05 rad."""
+    robot = torch.zeros(2, 15)
+    robot[:, 3] = 3.1  # roll near +pi ...
+    target = torch.zeros(2, 6)
+    target[0, :3] = torch.tensor([0.02, -0.01, 0.0])
+    target[0, 3] = 3.15
+    target[1, 3] = -3.1  # ... and its neighbour across the wrap
+    off = commanded_offset(robot, target)
+    torch.testing.assert_close(off[0], torch.tensor([1.0, -0.5, 0.0, 1.0, 0.0, 0.0]))
+    assert abs(float(off[1, 3]) - (2 * torch.pi - 6.2) / 0.05) < 1e-3
+
+
+def test_clip_targets(tiny_clips: Path) -> None:
+    from mowm.data.clips import ClipDataset
+
+    ds = ClipDataset(tiny_clips / "smoke" / "training")
+    t = clip_targets(ds)
+    assert t.shape == (len(ds), 6)
+    assert torch.equal(t[0], torch.from_numpy(
+        ds.index["target_obs"][ds.index["clip_frame_rows"][ds.clips[0], 0]]))
+    ds.index = {k: v for k, v in ds.index.items() if k != "target_obs"}
+    with pytest.raises(ValueError, match="target_obs.*rerun `mowm preprocess`"):
+        clip_targets(ds)

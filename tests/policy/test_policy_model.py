@@ -41,8 +41,10 @@ def _policy(variant: str, cfg: PolicyConfig | None = None, seed: int = 0) -> Pol
     g = torch.Generator().manual_seed(100)
     actions = torch.rand(64, ACTION_DIM, generator=g) * 1.2 - 0.6
     actions[:, GRIPPER_DIM] = torch.where(actions[:, 0] > 0, 1.0, -1.0)
-    p.fit_statistics(actions, torch.randn(32, STATE_DIM, generator=g) * 5,
-                     torch.randn(32, 24, generator=g))
+    robot = torch.randn(32, STATE_DIM, generator=g) * 5
+    target = robot[:, :6] + torch.randn(32, 6, generator=g) * 0.01
+    p.fit_statistics(actions, robot, torch.randn(32, 24, generator=g),
+                     target if p.cfg.commanded_pose else None)
     return p
 
 
@@ -52,6 +54,8 @@ def _batch(p: Policy, b: int = B, seed: int = 0) -> dict[str, torch.Tensor]:
     x = make_inputs(b, seed)
     out = {k: x[k] for k in p.needs() if k in x}
     out["robot_obs"] = torch.randn(b, STATE_DIM, generator=g) * 5
+    if "target_obs" in p.needs():
+        out["target_obs"] = out["robot_obs"][:, :6] + torch.randn(b, 6, generator=g) * 0.01
     out["actions"] = torch.rand(b, CHUNK, ACTION_DIM, generator=g) * 1.2 - 0.6
     return out
 
@@ -60,7 +64,8 @@ def _batch(p: Policy, b: int = B, seed: int = 0) -> dict[str, torch.Tensor]:
                                         ("state", {"scene_tokens": "objects"}),
                                         ("state", {"scene_tokens": "objects",
                                                    "robot_state": "tcp"}),
-                                        ("concat", {"robot_state": "tcp"})])
+                                        ("concat", {"robot_state": "tcp"}),
+                                        ("none", {"commanded_pose": True})])
 def test_loss_and_sample(name: str, opts: dict[str, str]) -> None:
     p = _policy(name, tiny_cfg(**opts))
     batch = _batch(p)
@@ -117,7 +122,8 @@ def test_needs_statistics_and_inputs() -> None:
 @pytest.mark.parametrize("name, opts", [("concat", {}), ("none", {}),
                                         ("state", {"scene_relative": True, "scene_text": True}),
                                         ("state", {"scene_tokens": "objects"}),
-                                        ("none", {"robot_state": "tcp"})])
+                                        ("none", {"robot_state": "tcp"}),
+                                        ("concat", {"commanded_pose": True})])
 def test_save_load_round_trip(name: str, opts: dict[str, bool], tmp_path: Path) -> None:
     p = _policy(name, tiny_cfg(**opts)).eval()
     batch = _batch(p)
@@ -254,6 +260,26 @@ def test_robot_state_tcp_ignores_the_arm_joints() -> None:
         tcp = dict(b, robot_obs=b["robot_obs"].clone())
         tcp["robot_obs"][:, 0] += 3.0
         assert not torch.equal(p.sample(tcp, generator=g()), want), name
+
+
+def test_commanded_pose_reads_the_target_minus_the_tcp() -> None:
+    """commanded_pose: the head reads target_obs - robot_obs[:6] (6 more state dims); a target
+    whose roll differs by 2 pi is the same pose; without target_obs the batch is refused."""
+    for name, opts in (("concat", {}), ("state", {"scene_tokens": "objects"})):
+        p = _policy(name, tiny_cfg(commanded_pose=True, **opts)).eval()
+        b = _batch(p)
+        assert "target_obs" in p.needs() and p.state_norm.dim == STATE_DIM + 6
+        g = lambda: torch.Generator().manual_seed(1)  # noqa: E731
+        want = p.sample(b, generator=g())
+        moved = dict(b, target_obs=b["target_obs"] + torch.tensor([0.02, 0, 0, 0, 0, 0]))
+        assert not torch.equal(p.sample(moved, generator=g()), want), name
+        wrapped = dict(b, target_obs=b["target_obs"] + torch.tensor([0, 0, 0, 2 * torch.pi, 0,
+                                                                        0]))
+        torch.testing.assert_close(p.sample(wrapped, generator=g()), want, atol=1e-4,
+                                   rtol=0)
+        with pytest.raises(ValueError, match="target_obs"):
+            p.sample({k: v for k, v in b.items() if k != "target_obs"})
+    assert "target_obs" not in _policy("concat").needs()
 
 
 def test_object_tokens_bind_the_named_block() -> None:

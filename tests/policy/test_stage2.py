@@ -109,6 +109,46 @@ def test_train_policy_then_plan_in_the_play_table(stage2: Params, variant: str,
         env.close()
 
 
+def test_commanded_pose_policy_reads_the_robots_target(stage2: Params, monkeypatch,
+                                                       tmp_path) -> None:
+    """policy.commanded_pose trains on the clips' target_obs and plans from the env robot's
+    target pose (the pose the relative actions add to), which a step moves ahead of the TCP."""
+    import dataclasses
+
+    from mowm.eval.policy import POLICIES, load_policies
+    from mowm.eval.worker import make_env
+    from mowm.policy.planner import commanded_pose
+    from mowm.policy.train import train_policy
+    from mowm.sim.language import EVAL_ANNOTATIONS
+
+    monkeypatch.chdir(tmp_path)
+    params = dataclasses.replace(stage2, policy=dataclasses.replace(
+        stage2.policy, commanded_pose=True, out=str(tmp_path / "policy")))
+    s = train_policy(params, "none", progress=False, track=False)
+    assert (s["out"] / "model.safetensors").is_file()
+    load_policies()
+    env = make_env(params, "D", render=True)
+    try:
+        planner = POLICIES.get("mowm_none")(env, params)
+        assert "target_obs" in planner.policy.needs()
+        obs = env.reset()
+        np.testing.assert_allclose(commanded_pose(env)[:3], obs["robot_obs"][:3], atol=1e-5)
+        seen = []
+        sample = planner.policy.sample
+        monkeypatch.setattr(planner.policy, "sample",
+                            lambda batch, **kw: seen.append(batch["target_obs"]) or
+                            sample(batch, **kw))
+        for i in range(params.policy.execute_steps + 1):
+            if i == params.policy.execute_steps:  # the second chunk is planned now
+                target = np.concatenate([env.robot.target_pos, env.robot.target_orn])
+                assert np.abs(target[:3] - obs["robot_obs"][:3]).max() > 1e-4  # it leads
+            obs, _, _, _ = env.step(planner.step(obs, EVAL_ANNOTATIONS["open_drawer"]))
+        assert len(seen) == 2  # one chunk per execute_steps actions
+        np.testing.assert_allclose(seen[1][0].numpy(), target, atol=1e-5)
+    finally:
+        env.close()
+
+
 def test_cli_trains_on_policy_threads_whatever_the_engine_gives(stage2: Params, tmp_path,
                                                                 monkeypatch) -> None:
     """``mowm train-policy`` pins torch to ``policy.threads`` (1), so a run under an engine that
