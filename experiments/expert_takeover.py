@@ -40,9 +40,9 @@ def main() -> None:
     from mowm.config import load_params
     from mowm.eval.tasks import TaskRunner
     from mowm.sim.expert import Expert
-    from mowm.sim.task_specs import TASK_NAMES
     from mowm.sim.report import run_task
     from mowm.sim.states import scene_obs_for_state
+    from mowm.sim.task_specs import TASK_NAMES
     from mowm.sim.tasks import Tasks
 
     torch.set_num_threads(1)

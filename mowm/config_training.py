@@ -179,6 +179,8 @@ class PolicyConfig(TrainSection):
     scene_yaw: bool = False  # `state` objects: each block's yaw relative to the TCP's (sin, cos)
     commanded_pose: bool = False  # the controller's commanded TCP pose minus the measured one
     # as a state input: the pose CALVIN's relative actions add to (mowm.policy.normalize)
+    scene_layout: bool = False  # `state` objects: the fixtures' positions in the clip's scene
+    # (the sim's layouts, mowm.sim.scenes) as inputs of their tokens
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -207,6 +209,8 @@ class PolicyConfig(TrainSection):
             raise ParamsError(f"policy.scene_tokens: {self.scene_tokens!r} is not mlp|objects")
         if self.scene_yaw and self.scene_tokens != "objects":
             raise ParamsError("policy.scene_yaw: needs policy.scene_tokens: objects")
+        if self.scene_layout and self.scene_tokens != "objects":
+            raise ParamsError("policy.scene_layout: needs policy.scene_tokens: objects")
         if self.state_noise < 0:
             raise ParamsError(f"policy.state_noise: {self.state_noise} must be >= 0")
         if self.text_noise < 0:

@@ -18,7 +18,8 @@ On disk, per split, ``<clips.root>/<profile>/<split>/``:
 * ``frames.npy``: uint8 ``[F, H, W, 3]`` of exactly the frames the clips use (memory-mappable);
 * ``index.npz``: per frame row ``frame_ids``, ``robot_obs``, ``scene_obs``, ``target_obs``
   (the controller's commanded TCP pose before the frame's action, xyz + euler: the previous
-  frame's absolute ``actions``, the measured TCP at an episode's first frame); per clip
+  frame's absolute ``actions``, the measured TCP at an episode's first frame), ``frame_scene``
+  (the row's entry of meta ``scenes``, the split's ``scene_info`` names; -1 outside them); per clip
   ``clip_frame_ids`` / ``clip_frame_rows`` ``[N, T+1]``, ``action_slice`` ``[N, 2]`` (source
   frame ids, stop exclusive), ``actions`` ``[N, chunk, 7]``, ``lang_index``, ``episode``,
   ``in_window``;
@@ -179,13 +180,19 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
             a += 1
     store.flush()
     del store
+    scene_names = sorted(split.scene_info, key=lambda k: split.scene_info[k][0])
+    frame_scene = np.full(len(frame_ids), -1, np.int64)  # the scene_info range of each row
+    for i, name in enumerate(scene_names):
+        lo, hi = split.scene_info[name]
+        frame_scene[(frame_ids >= lo) & (frame_ids <= hi)] = i
     target_obs = robot_obs[:, :6].copy()
     for row in np.flatnonzero(~first):
         target_obs[row] = prev_actions[int(frame_ids[row]) - 1]
     act_rows = np.searchsorted(action_ids, plan.action_start)[:, None] + np.arange(chunk)
     save_npz(out / INDEX_FILE, {
         "frame_ids": frame_ids, "robot_obs": robot_obs, "scene_obs": scene_obs,
-        "target_obs": target_obs, "clip_frame_ids": plan.frame_ids, "clip_frame_rows": rows.astype(np.int64),
+        "target_obs": target_obs, "frame_scene": frame_scene,
+        "clip_frame_ids": plan.frame_ids, "clip_frame_rows": rows.astype(np.int64),
         "action_slice": np.stack([plan.action_start, plan.action_start + chunk], axis=1),
         "actions": rel[act_rows], "lang_index": plan.lang_index, "episode": plan.episode,
         "in_window": plan.in_window,
@@ -201,6 +208,7 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
                    "dropped_past_episode_end": plan.dropped, "frames": len(frame_ids),
                    "action_frames": len(action_ids)},
         "lang": {"ann": [str(x) for x in lang["ann"]], "task": [str(x) for x in lang["task"]]},
+        "scenes": scene_names,
     }
     _write_json(out / META_FILE, meta)
     return meta

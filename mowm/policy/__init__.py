@@ -47,12 +47,12 @@ ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "hea
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
              "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
              "angles", "scene_relative", "scene_text", "scene_tokens", "scene_yaw",
-             "robot_state", "commanded_pose")
+             "robot_state", "commanded_pose", "scene_layout")
 # keys a model saved before they existed lacks
 ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
                  "angles": "raw", "scene_relative": False, "scene_text": False,
                  "scene_tokens": "mlp", "scene_yaw": False, "robot_state": "full",
-                 "commanded_pose": False}
+                 "commanded_pose": False, "scene_layout": False}
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 
@@ -97,14 +97,16 @@ class Policy(SavedModel):
 
     def fit_statistics(self, actions: torch.Tensor, robot_obs: torch.Tensor,
                        scene_obs: torch.Tensor | None = None,
-                       target_obs: torch.Tensor | None = None) -> None:
+                       target_obs: torch.Tensor | None = None,
+                       fixtures: torch.Tensor | None = None) -> None:
         """Normaliser statistics from the training clips (see
         :func:`mowm.policy.normalize.clip_statistics`); ``scene_obs`` for the variants that
         read it (``state``), ``target_obs`` with ``policy.commanded_pose``
-        (:func:`~mowm.policy.normalize.clip_targets`)."""
+        (:func:`~mowm.policy.normalize.clip_targets`), ``fixtures`` with
+        ``policy.scene_layout``."""
         self.action_norm.fit(actions)
         self.state_norm.fit(self.state_features(robot_obs, target_obs))
-        self.fusion.fit_statistics(scene_obs, robot_obs)
+        self.fusion.fit_statistics(scene_obs, robot_obs, fixtures)
 
     def state_features(self, robot_obs: torch.Tensor,
                        target_obs: torch.Tensor | None = None) -> torch.Tensor:

@@ -5,7 +5,8 @@ Item ``i`` of :class:`PolicyClips` is the batch mapping :class:`mowm.policy.Poli
 streams asked for), ``frame`` [3, H, W] (the current frame; for variants that read it),
 ``text_pooled`` [D_text] (the instruction's pooled embedding), ``robot_obs`` [15],
 ``scene_obs`` [24] (for variants that read it), ``target_obs`` [6] (the commanded TCP pose,
-with ``policy.commanded_pose``) and ``actions`` [chunk, 7] (raw ``rel_actions``).
+with ``policy.commanded_pose``), ``fixtures`` [6, 3] (the scene's fixture positions, with
+``policy.scene_layout``) and ``actions`` [chunk, 7] (raw ``rel_actions``).
 
 With ``paraphrases`` (``policy.paraphrases``, training only) each draw of a clip takes the
 pooled embedding of a random one of the split's instructions for the clip's task (drawn from
@@ -48,6 +49,11 @@ class PolicyClips(Dataset):
         if "target_obs" in self.needs and "target_obs" not in self.clips.index:
             raise ValueError(f"{clips_dir}: the clips index has no target_obs (made before "
                              "policy.commanded_pose existed): rerun `mowm preprocess`")
+        self.fixtures = None  # [rows, 6, 3] with policy.scene_layout
+        if "fixtures" in self.needs:
+            from mowm.policy.scene_objects import frame_fixtures
+
+            self.fixtures = frame_fixtures(self.clips)
         self.n = len(self.clips) if limit is None else min(limit, len(self.clips))
         idx = self.clips.index
         lang = idx["lang_index"][self.clips.clips[:self.n]]
@@ -93,6 +99,8 @@ class PolicyClips(Dataset):
             if key in self.needs:
                 row = int(c["frame_rows"][0])
                 item[key] = torch.from_numpy(self.clips.index[key][row].copy())
+        if self.fixtures is not None:
+            item["fixtures"] = torch.from_numpy(self.fixtures[int(c["frame_rows"][0])].copy())
         assert self.features is not None or not self.streams
         for s in self.streams:
             item[s] = torch.from_numpy(np.asarray(self.features.arrays[s][i], dtype=np.float32))
@@ -120,6 +128,8 @@ class PolicyClips(Dataset):
         for key in ("scene_obs", "target_obs"):
             if key in self.needs:
                 out[key] = torch.from_numpy(idx[key][rows[:, 0]].astype(np.float32))
+        if self.fixtures is not None:
+            out["fixtures"] = torch.from_numpy(self.fixtures[rows[:, 0]])
         assert self.features is not None or not self.streams
         for s in self.streams:
             out[s] = torch.from_numpy(np.asarray(self.features.arrays[s][ix], dtype=np.float32))

@@ -8,7 +8,8 @@ cache the policy trained on), the policy samples an action chunk (DDIM), and the
 The world models run in ``features.precision`` (as the cache did), the policy in
 ``policy.precision`` (as it trained; each falls back on ``base.precision``).
 With ``policy.commanded_pose`` the policy also reads the robot controller's target pose
-(:func:`commanded_pose`). With ``policy.instruction_snap`` an unseen instruction is replaced by the nearest training one
+(:func:`commanded_pose`), with ``policy.scene_layout`` the env's fixture positions. With
+``policy.instruction_snap`` an unseen instruction is replaced by the nearest training one
 first (:mod:`mowm.policy.instructions`). The sampler's noise is seeded from ``base.seed``, the
 evaluation's sequences seed (a rollout seed, :mod:`mowm.eval.seeded`) and the robot state, so a
 chain's outcome does not depend on which worker runs it.
@@ -109,6 +110,11 @@ class MoWMPlanner:
         batch["robot_obs"] = torch.from_numpy(robot_obs)[None]
         if "target_obs" in self.policy.needs():  # the pose the next relative action adds to
             batch["target_obs"] = torch.from_numpy(commanded_pose(self.env))[None]
+        if "fixtures" in self.policy.needs():  # the env's scene layout (policy.scene_layout)
+            from mowm.sim.scenes import fixture_positions
+
+            batch["fixtures"] = torch.from_numpy(fixture_positions(
+                self.env.layout, np.asarray(obs["scene_obs"])))[None]
         with precision(self.precision, self.device):
             chunk = self.policy.sample(batch, generator=self._generator(robot_obs), snap=True)
         return chunk[0].float().cpu().numpy().astype(np.float64)

@@ -5,7 +5,8 @@ Each object k of :data:`OBJECTS` becomes the feature vector [one-hot(k), pose, p
 state]: the three blocks their pose (xyz + Euler angles) and their position relative to the TCP
 (``robot_obs[:3]``) (with ``policy.scene_yaw`` also their yaw relative to the TCP's, see
 :func:`object_features`), the six fixtures their joint or light state (``scene_obs[0:6]``; their
-position is the scene's layout, which ``scene_obs`` does not hold). The features are
+position is the scene's layout, which ``scene_obs`` does not hold: with ``policy.scene_layout``
+it comes in as ``fixtures``). The features are
 standardised (statistics of the training clips over all tokens), embedded by one shared MLP,
 modulated by the instruction (FiLM: ``h * (1 + scale(text)) + shift(text)``, so the token of
 the named block can differ from the others), and refined together with a robot token by
@@ -20,6 +21,9 @@ across layouts.
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
 import torch
 from torch import nn
 
@@ -37,13 +41,15 @@ TCP_YAW, BLOCK_YAW = 5, 5  # robot_obs / a block's pose: the Euler z angle
 
 
 def object_features(scene_obs: torch.Tensor, robot_obs: torch.Tensor,
-                    yaw: bool = False) -> torch.Tensor:
+                    yaw: bool = False, fixtures: torch.Tensor | None = None) -> torch.Tensor:
     """[B, 24], [B, 15] -> [B, K, FEATURES (+ YAW_FEATURES)] (see the module docstring).
 
     With ``yaw`` each block token also gets sin and cos of 2 (block yaw - TCP yaw): the
     gripper's alignment with the block's sides (a parallel grasp repeats every pi), free of the
     wrap of both Euler angles at +-pi, which the expert's grasp yaws cross (mowm.sim.skills:
-    YAW_CENTER = 3 pi / 4, +- pi / 2)."""
+    YAW_CENTER = 3 pi / 4, +- pi / 2). With ``fixtures`` [B, 6, 3] (``policy.scene_layout``)
+    each fixture token gets its position and its position relative to the TCP in the blocks'
+    pose slots (Euler angles 0)."""
     b, k = scene_obs.shape[0], len(OBJECTS)
     feats = scene_obs.new_zeros(b, k, FEATURES + (YAW_FEATURES if yaw else 0))
     feats[:, :, :k] = torch.eye(k, dtype=scene_obs.dtype, device=scene_obs.device)
@@ -57,7 +63,37 @@ def object_features(scene_obs: torch.Tensor, robot_obs: torch.Tensor,
             feats[:, i, FEATURES + 1] = torch.cos(d)
     for j, (_, idx) in enumerate(FIXTURES):
         feats[:, len(BLOCKS) + j, FEATURES - 1] = scene_obs[:, idx]
+        if fixtures is not None:
+            pos = fixtures[:, j].to(feats.dtype)
+            feats[:, len(BLOCKS) + j, k:k + 3] = pos
+            feats[:, len(BLOCKS) + j, k + 6:k + 9] = pos - robot_obs[:, :3]
     return feats
+
+
+def frame_fixtures(clips: Any) -> np.ndarray:
+    """[rows, 6, 3] float32: the fixture positions (:func:`mowm.sim.scenes.fixture_positions`)
+    of every frame row of a :class:`~mowm.data.clips.ClipDataset`, from the sim layout of the
+    row's scene (the clips index's ``frame_scene``, a ``calvin_scene_<X>`` name) and its
+    ``scene_obs``. A row of no known scene is an error naming the clips directory."""
+    from mowm.sim.scenes import SCENES, fixture_positions, scene_of
+
+    index, meta = clips.index, clips.meta
+    if "frame_scene" not in index:
+        raise ValueError(f"{clips.path}: the clips index has no frame_scene (made before "
+                         "policy.scene_layout existed): rerun `mowm preprocess`")
+    names = [scene_of(n) for n in meta.get("scenes", [])]
+    rows = index["frame_scene"]
+    bad = sorted({int(r) for r in np.unique(rows)
+                  if r < 0 or names[int(r)] not in SCENES})
+    if bad:
+        raise ValueError(f"{clips.path}: frames outside the sim's scenes {sorted(SCENES)} "
+                         f"(scene_info {[meta['scenes'][b] if b >= 0 else None for b in bad]}): "
+                         "policy.scene_layout needs the scene of every frame")
+    out = np.zeros((len(rows), len(FIXTURES), 3), np.float32)
+    scene_obs = index["scene_obs"]
+    for i, r in enumerate(rows):
+        out[i] = fixture_positions(SCENES[names[int(r)]], scene_obs[i])
+    return out
 
 
 class SceneObjects(nn.Module):
@@ -66,10 +102,10 @@ class SceneObjects(nn.Module):
     tokens = 1 + len(OBJECTS)
 
     def __init__(self, dim: int, d_text: int, heads: int, ffn_mult: float, dropout: float,
-                 robot: tuple[int, ...], yaw: bool = False) -> None:
+                 robot: tuple[int, ...], yaw: bool = False, layout: bool = False) -> None:
         super().__init__()
         self.robot_dims = list(robot)  # the robot_obs dims of the robot token
-        self.yaw = yaw
+        self.yaw, self.layout = yaw, layout
         robot_dim, width = len(robot), FEATURES + (YAW_FEATURES if yaw else 0)
         self.norm = Normalizer(width, "meanstd")
         self.robot_norm = Normalizer(robot_dim, "meanstd")
@@ -80,14 +116,19 @@ class SceneObjects(nn.Module):
                                     for _ in range(LAYERS))
         self.out_norm = nn.LayerNorm(dim)
 
-    def fit(self, scene_obs: torch.Tensor, robot_obs: torch.Tensor) -> None:
+    def fit(self, scene_obs: torch.Tensor, robot_obs: torch.Tensor,
+            fixtures: torch.Tensor | None = None) -> None:
         """The standardisers' statistics from the training clips' states."""
-        self.norm.fit(object_features(scene_obs, robot_obs, self.yaw).flatten(0, 1))
+        self.norm.fit(object_features(scene_obs, robot_obs, self.yaw,
+                                      fixtures if self.layout else None).flatten(0, 1))
         self.robot_norm.fit(robot_obs[:, self.robot_dims])
 
     def forward(self, scene_obs: torch.Tensor, robot_obs: torch.Tensor, text: torch.Tensor,
-                noise: float = 0.0) -> torch.Tensor:
-        x = self.norm.normalize(object_features(scene_obs, robot_obs, self.yaw))
+                noise: float = 0.0, fixtures: torch.Tensor | None = None) -> torch.Tensor:
+        if self.layout and fixtures is None:
+            raise ValueError("policy.scene_layout: the batch needs 'fixtures'")
+        x = self.norm.normalize(object_features(scene_obs, robot_obs, self.yaw,
+                                                fixtures if self.layout else None))
         r = self.robot_norm.normalize(robot_obs[:, self.robot_dims])
         if noise > 0:  # policy.state_noise (training only; the caller decides)
             x = x + torch.randn_like(x) * noise
@@ -101,4 +142,5 @@ class SceneObjects(nn.Module):
         return self.out_norm(h).unsqueeze(1)
 
 
-__all__ = ["FEATURES", "OBJECTS", "YAW_FEATURES", "SceneObjects", "object_features"]
+__all__ = ["FEATURES", "OBJECTS", "YAW_FEATURES", "SceneObjects", "frame_fixtures",
+           "object_features"]

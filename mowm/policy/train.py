@@ -82,7 +82,11 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     val = PolicyClips(clips_split(params, "validation"), features_dir(params, "validation"),
                       text, model.needs(), hashes=hashes, limit=cfg.eval_clips)
     targets = clip_targets(train.clips) if cfg.commanded_pose else None
-    model.fit_statistics(*clip_statistics(train.clips), target_obs=targets)
+    fixtures = None
+    if train.fixtures is not None:  # policy.scene_layout: those of the clips' current frames
+        rows = train.clips.index["clip_frame_rows"][train.clips.clips, 0]
+        fixtures = torch.from_numpy(train.fixtures[rows])
+    model.fit_statistics(*clip_statistics(train.clips), target_obs=targets, fixtures=fixtures)
     val_batch = val.batch()
     n_params = sum(p.numel() for p in model.parameters())
     ev = LastEval(lambda m: evaluate(m, val_batch, cfg.execute_steps))

@@ -10,7 +10,10 @@ the desk (CALVIN's "left" is -x).
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
+
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,28 @@ SCENES: dict[str, Layout] = {
                 button_x=-0.26, button_y=0.62, switch_x=-0.40, switch_y=0.53,
                 light_x=-0.42, light_y=0.66),
 }
+
+FIXTURES = ("slider", "drawer", "button", "switch", "lightbulb", "led")  # scene_obs[0:6] order
+
+
+def fixture_positions(layout: Layout, scene_obs: np.ndarray) -> np.ndarray:
+    """[6, 3]: where the robot acts on each fixture of :data:`FIXTURES` in ``layout`` given
+    CALVIN's ``scene_obs`` (its joint states move the slider's knob and the drawer's handle):
+    the knob, the handle, the button, the switch, and for the lightbulb and the LED the switch
+    and the button that turn them on."""
+    button = (layout.button_x, layout.button_y, 0.0)
+    switch = (layout.switch_x, layout.switch_y, 0.0)
+    return np.array([(layout.lid_x(float(scene_obs[0])), layout.knob_y, layout.lid_z),
+                     layout.drawer_handle(float(scene_obs[1])), button, switch, switch, button],
+                    dtype=np.float32)
+
+
+def scene_of(name: str) -> str | None:
+    """The scene letter of a CALVIN ``scene_info`` name (``calvin_scene_A``, also with a
+    suffix such as ``calvin_scene_A_dagger``), or None."""
+    m = re.match(r"calvin_scene_([A-Z])(?:_|$)", name)
+    return m.group(1) if m else None
+
 
 TRAIN_SCENES = ("A", "B", "C")
 HELDOUT_SCENES = ("D",)

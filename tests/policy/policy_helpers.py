@@ -27,5 +27,6 @@ def make_inputs(b: int = B, seed: int = 0) -> dict[str, torch.Tensor]:
             "text_pooled": torch.randn(b, D_TEXT, generator=g),
             "frame": torch.rand(b, 3, IMAGE, IMAGE, generator=g),
             "scene_obs": torch.randn(b, 24, generator=g),
-            "robot_obs": torch.randn(b, STATE_DIM, generator=g)}
+            "robot_obs": torch.randn(b, STATE_DIM, generator=g),
+            "fixtures": torch.rand(b, 6, 3, generator=g) - 0.5}
 

@@ -44,7 +44,8 @@ def _policy(variant: str, cfg: PolicyConfig | None = None, seed: int = 0) -> Pol
     robot = torch.randn(32, STATE_DIM, generator=g) * 5
     target = robot[:, :6] + torch.randn(32, 6, generator=g) * 0.01
     p.fit_statistics(actions, robot, torch.randn(32, 24, generator=g),
-                     target if p.cfg.commanded_pose else None)
+                     target if p.cfg.commanded_pose else None,
+                     torch.rand(32, 6, 3, generator=g) if p.cfg.scene_layout else None)
     return p
 
 
@@ -123,7 +124,9 @@ def test_needs_statistics_and_inputs() -> None:
                                         ("state", {"scene_relative": True, "scene_text": True}),
                                         ("state", {"scene_tokens": "objects"}),
                                         ("none", {"robot_state": "tcp"}),
-                                        ("concat", {"commanded_pose": True})])
+                                        ("concat", {"commanded_pose": True}),
+                                        ("state", {"scene_tokens": "objects",
+                                                   "scene_layout": True})])
 def test_save_load_round_trip(name: str, opts: dict[str, bool], tmp_path: Path) -> None:
     p = _policy(name, tiny_cfg(**opts)).eval()
     batch = _batch(p)
@@ -280,6 +283,24 @@ def test_commanded_pose_reads_the_target_minus_the_tcp() -> None:
         with pytest.raises(ValueError, match="target_obs"):
             p.sample({k: v for k, v in b.items() if k != "target_obs"})
     assert "target_obs" not in _policy("concat").needs()
+
+
+def test_scene_layout_reads_the_fixture_positions() -> None:
+    """scene_layout (object tokens only): the policy needs ``fixtures``; moving the button
+    changes the sample; without objects the params are refused."""
+    p = _policy("state", tiny_cfg(scene_tokens="objects", scene_layout=True)).eval()
+    b = _batch(p)
+    assert "fixtures" in p.needs()
+    g = lambda: torch.Generator().manual_seed(1)  # noqa: E731
+    want = p.sample(b, generator=g())
+    moved = dict(b, fixtures=b["fixtures"].clone())
+    moved["fixtures"][:, 2, 0] += 0.3
+    assert not torch.equal(p.sample(moved, generator=g()), want)
+    with pytest.raises(ValueError, match="fixtures"):
+        p.sample({k: v for k, v in b.items() if k != "fixtures"})
+    assert "fixtures" not in _policy("state", tiny_cfg(scene_tokens="objects")).needs()
+    with pytest.raises(ParamsError, match="scene_layout"):
+        tiny_cfg(scene_layout=True)
 
 
 def test_object_tokens_bind_the_named_block() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
 
 from mowm.policy.scene_objects import (
@@ -58,3 +59,44 @@ def test_module_output_and_robot_dims() -> None:
     joints = robot.clone()
     joints[:, 7:14] += 5.0  # not among the robot dims: no effect
     assert torch.equal(m(scene, joints, torch.zeros(4, 6)), m(scene, robot, torch.zeros(4, 6)))
+
+
+def test_scene_layout_tokens_carry_the_fixture_positions() -> None:
+    """policy.scene_layout: fixture tokens get their position (and minus the TCP's); moving the
+    drawer handle changes the drawer token only, before the attention."""
+    from mowm.policy.scene_objects import FEATURES, OBJECTS, object_features
+
+    g = torch.Generator().manual_seed(0)
+    scene, robot = torch.randn(2, 24, generator=g), torch.randn(2, 15, generator=g)
+    fix = torch.rand(2, 6, 3, generator=g)
+    plain = object_features(scene, robot)
+    lay = object_features(scene, robot, fixtures=fix)
+    k = len(OBJECTS)
+    assert lay.shape == plain.shape == (2, k, FEATURES)
+    assert torch.equal(lay[:, :3], plain[:, :3])  # the blocks' tokens are unchanged
+    torch.testing.assert_close(lay[:, 3:, k:k + 3], fix)
+    torch.testing.assert_close(lay[:, 3:, k + 6:k + 9], fix - robot[:, None, :3])
+    moved = fix.clone()
+    moved[:, 1, 1] += 0.1  # the drawer's handle
+    diff = (object_features(scene, robot, fixtures=moved) != lay).any(-1)
+    assert diff[:, 4].all() and diff.sum() == 2
+
+
+def test_frame_fixtures_from_the_clips_scenes(tiny_clips) -> None:
+    import numpy as np
+
+    from mowm.data.clips import ClipDataset
+    from mowm.policy.scene_objects import frame_fixtures
+    from mowm.sim.scenes import SCENES, fixture_positions
+
+    ds = ClipDataset(tiny_clips / "smoke" / "training")
+    assert ds.meta["scenes"] == ["calvin_scene_A"] and (ds.index["frame_scene"] == 0).all()
+    fix = frame_fixtures(ds)
+    assert fix.shape == (len(ds.index["frame_ids"]), 6, 3)
+    np.testing.assert_allclose(fix[3], fixture_positions(SCENES["A"], ds.index["scene_obs"][3]))
+    ds.meta = {**ds.meta, "scenes": ["kitchen"]}
+    with pytest.raises(ValueError, match="outside the sim's scenes"):
+        frame_fixtures(ds)
+    ds.index = {k: v for k, v in ds.index.items() if k != "frame_scene"}
+    with pytest.raises(ValueError, match="frame_scene.*rerun `mowm preprocess`"):
+        frame_fixtures(ds)

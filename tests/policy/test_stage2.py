@@ -149,6 +149,41 @@ def test_commanded_pose_policy_reads_the_robots_target(stage2: Params, monkeypat
         env.close()
 
 
+def test_scene_layout_policy_plans_from_the_envs_layout(stage2: Params, monkeypatch,
+                                                        tmp_path) -> None:
+    """The `state` objects policy with scene_layout trains on the clips' scenes and plans with
+    the fixture positions of the env's own layout."""
+    import dataclasses
+
+    from mowm.eval.policy import POLICIES, load_policies
+    from mowm.eval.worker import make_env
+    from mowm.policy.train import train_policy
+    from mowm.sim.language import EVAL_ANNOTATIONS
+    from mowm.sim.scenes import fixture_positions
+
+    monkeypatch.chdir(tmp_path)
+    params = dataclasses.replace(stage2, policy=dataclasses.replace(
+        stage2.policy, scene_tokens="objects", scene_layout=True, variants=("state",),
+        out=str(tmp_path / "policy")))
+    train_policy(params, "state", progress=False, track=False)
+    load_policies()
+    env = make_env(params, "B", render=False)
+    try:
+        planner = POLICIES.get("mowm_state")(env, params)
+        seen = []
+        sample = planner.policy.sample
+        monkeypatch.setattr(planner.policy, "sample",
+                            lambda batch, **kw: seen.append(batch["fixtures"]) or
+                            sample(batch, **kw))
+        obs = env.reset()
+        a = planner.step(obs, EVAL_ANNOTATIONS["open_drawer"])
+        assert a.shape == (7,) and np.all(np.isfinite(a))
+        np.testing.assert_allclose(seen[0][0].numpy(),
+                                   fixture_positions(env.layout, obs["scene_obs"]))
+    finally:
+        env.close()
+
+
 def test_cli_trains_on_policy_threads_whatever_the_engine_gives(stage2: Params, tmp_path,
                                                                 monkeypatch) -> None:
     """``mowm train-policy`` pins torch to ``policy.threads`` (1), so a run under an engine that

@@ -223,6 +223,7 @@ properties:
       scene_tokens: {type: string, enum: [mlp, objects]}
       scene_yaw: {type: boolean}
       commanded_pose: {type: boolean}
+      scene_layout: {type: boolean}
       robot_state: {type: string, enum: [full, tcp]}
       instruction_snap: {type: boolean}
       ffn_mult: {type: number, exclusiveMinimum: 0}

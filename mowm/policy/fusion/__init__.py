@@ -19,16 +19,18 @@ takes keyword arguments only,
   the ``state`` diagnostic;
 * ``robot_obs`` [B, 15]: the raw robot state (the head reads it in every variant; a fusion
   reads it only for ``state`` with ``policy.scene_relative``);
+* ``fixtures`` [B, 6, 3]: where the scene's fixtures are (mowm.sim.scenes.fixture_positions),
+  read only by ``state`` with ``policy.scene_layout``;
 
 and returns Phi_final [B, T', N_s, D] (D = ``cfg.dim``): T' = T for the variants that read a
 world model, T' = 1 for ``none`` (the current frame is one time step); ``out_tokens`` is its N_s
 (``n_tokens`` unless a variant sets its own, as ``state`` with ``policy.scene_tokens:
 objects``). The class attributes
-``needs_pixel``, ``needs_latent``, ``needs_text``, ``needs_frame``, ``needs_scene`` and
-``needs_robot`` (set per instance where an option changes them) say which inputs a variant
-reads; the others may be ``None``, so a planner or feature cache can skip the world models a
-variant does not use. Inputs are never modified in place, and the world models' parameters are
-not part of a fusion module (features come in as tensors).
+``needs_pixel``, ``needs_latent``, ``needs_text``, ``needs_frame``, ``needs_scene``,
+``needs_robot`` and ``needs_fixtures`` (set per instance where an option changes them) say
+which inputs a variant reads; the others may be ``None``, so a planner or feature cache can
+skip the world models a variant does not use. Inputs are never modified in place, and the world
+models' parameters are not part of a fusion module (features come in as tensors).
 
 | name | Phi_final | paper (Table 2) |
 |---|---|---|
@@ -52,7 +54,8 @@ from torch import nn
 from mowm.config import PolicyConfig
 from mowm.registry import Registry, import_plugins, package_modules
 
-INPUTS = ("phi_pixel", "phi_latent", "text_pooled", "frame", "scene_obs", "robot_obs")
+INPUTS = ("phi_pixel", "phi_latent", "text_pooled", "frame", "scene_obs", "robot_obs",
+          "fixtures")
 SCENE_OBS_DIM = 24  # CALVIN's scene_obs
 ROBOT_OBS_DIM = 15  # CALVIN's robot_obs
 
@@ -68,6 +71,7 @@ class Fusion(nn.Module):
     needs_frame: bool = False
     needs_scene: bool = False
     needs_robot: bool = False
+    needs_fixtures: bool = False
 
     def __init__(self, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_text: int,
                  n_tokens: int, image_size: int) -> None:
@@ -93,7 +97,7 @@ class Fusion(nn.Module):
         """The ``forward`` inputs this variant reads (a subset of :data:`INPUTS`; a variant
         whose options change them sets the ``needs_*`` flags on the instance)."""
         flags = (self.needs_pixel, self.needs_latent, self.needs_text, self.needs_frame,
-                 self.needs_scene, self.needs_robot)
+                 self.needs_scene, self.needs_robot, self.needs_fixtures)
         return tuple(k for k, f in zip(INPUTS, flags, strict=True) if f)
 
     def forward(self, *, phi_pixel: torch.Tensor | None = None,
@@ -101,9 +105,11 @@ class Fusion(nn.Module):
                 text_pooled: torch.Tensor | None = None,
                 frame: torch.Tensor | None = None,
                 scene_obs: torch.Tensor | None = None,
-                robot_obs: torch.Tensor | None = None) -> torch.Tensor:
+                robot_obs: torch.Tensor | None = None,
+                fixtures: torch.Tensor | None = None) -> torch.Tensor:
         given = {"phi_pixel": phi_pixel, "phi_latent": phi_latent, "text_pooled": text_pooled,
-                 "frame": frame, "scene_obs": scene_obs, "robot_obs": robot_obs}
+                 "frame": frame, "scene_obs": scene_obs, "robot_obs": robot_obs,
+                 "fixtures": fixtures}
         self._check(given)
         return self.fuse(**{k: given[k] for k in self.needs()})
 
@@ -112,15 +118,17 @@ class Fusion(nn.Module):
         raise NotImplementedError
 
     def fit_statistics(self, scene_obs: torch.Tensor | None,
-                       robot_obs: torch.Tensor | None = None) -> None:
+                       robot_obs: torch.Tensor | None = None,
+                       fixtures: torch.Tensor | None = None) -> None:
         """Normaliser statistics of the variant's own inputs from the training clips
-        (``scene_obs`` [N, 24] and ``robot_obs`` [N, 15] of their current frames); most
-        variants have none."""
+        (``scene_obs`` [N, 24], ``robot_obs`` [N, 15] and ``fixtures`` [N, 6, 3] of their
+        current frames); most variants have none."""
 
     def _check(self, given: dict[str, torch.Tensor | None]) -> None:
         want = {"phi_pixel": (4, self.c_low), "phi_latent": (4, self.c_latent),
                 "text_pooled": (2, self.d_text), "frame": (4, 3),
-                "scene_obs": (2, SCENE_OBS_DIM), "robot_obs": (2, ROBOT_OBS_DIM)}
+                "scene_obs": (2, SCENE_OBS_DIM), "robot_obs": (2, ROBOT_OBS_DIM),
+                "fixtures": (3, 3)}
         batch: int | None = None
         steps: int | None = None
         for k in self.needs():

@@ -20,7 +20,10 @@ and fixture, text-modulated, with a robot token and self-attention; ``1 + K`` to
 ``N_s``); the two options above do not apply to it. It fits new block layouts better (held-out
 R^2 0.68-0.73 against 0.43-0.52) and solves more starts with a training phrase, but it
 overfits the exact phrases (session 11 in experiments/results/policy_recipe.md; pair it with
-``policy.instruction_snap``). The diagnostic bounds what
+``policy.instruction_snap``). With ``policy.scene_layout`` the fixtures' tokens also get their
+positions in the scene (``fixtures``, from the sim's layout of the clip's scene), which
+``scene_obs`` does not hold: without them the policy cannot know where the drawer or the
+button of the current scene is. The diagnostic bounds what
 the head, the data and the controller allow: if this row fails, the problem is data or
 control, not vision or the world models.
 """
@@ -49,9 +52,10 @@ class StateFusion(Fusion):
         cfg, n_tokens, d_text = self.cfg, self.n_tokens, self.d_text
         if cfg.scene_tokens == "objects":
             self.needs_robot = self.needs_text = True
+            self.needs_fixtures = cfg.scene_layout
             self.objects = SceneObjects(cfg.dim, d_text, cfg.fusion_heads, cfg.ffn_mult,
                                         cfg.dropout, robot_dims(cfg.robot_state, ROBOT_OBS_DIM),
-                                        yaw=cfg.scene_yaw)
+                                        yaw=cfg.scene_yaw, layout=cfg.scene_layout)
             self.out_tokens = SceneObjects.tokens
             return
         self.objects = None
@@ -67,7 +71,8 @@ class StateFusion(Fusion):
         self.pos = nn.Parameter(torch.randn(n_tokens, cfg.dim) * 0.02)
 
     def fit_statistics(self, scene_obs: torch.Tensor | None,
-                       robot_obs: torch.Tensor | None = None) -> None:
+                       robot_obs: torch.Tensor | None = None,
+                       fixtures: torch.Tensor | None = None) -> None:
         """The normaliser's statistics from the training clips' ``scene_obs`` [N, 24] (and
         ``robot_obs`` [N, 15] with ``scene_relative``)."""
         if scene_obs is None:
@@ -76,7 +81,10 @@ class StateFusion(Fusion):
             if robot_obs is None:
                 raise ValueError("fusion 'state' with scene_tokens: objects needs the training "
                                  "clips' robot_obs statistics")
-            self.objects.fit(scene_obs, robot_obs)
+            if self.cfg.scene_layout and fixtures is None:
+                raise ValueError("fusion 'state' with scene_layout needs the training clips' "
+                                 "fixture positions")
+            self.objects.fit(scene_obs, robot_obs, fixtures)
             return
         if self.cfg.scene_relative and robot_obs is None:
             raise ValueError("fusion 'state' with scene_relative needs the training clips' "
@@ -100,7 +108,7 @@ class StateFusion(Fusion):
         if self.objects is not None:
             noise = self.cfg.state_noise if self.training else 0.0
             return self.objects(inputs["scene_obs"], inputs["robot_obs"], inputs["text_pooled"],
-                                noise)
+                                noise, inputs.get("fixtures"))
         x = self.scene_norm.normalize(self._features(inputs["scene_obs"],
                                                      inputs.get("robot_obs")))
         if self.training and self.cfg.state_noise > 0:  # policy.state_noise, as the robot's
