@@ -96,6 +96,8 @@ ARMS: dict[str, str] = {
                             "commanded_pose: true",
     "b256_lr1e-3_1500_obj_cmd": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                                 "scene_tokens: objects, commanded_pose: true",
+    "b256_lr1e-3_3000_obj_cmd": "steps: 3000, batch_size: 256, lr: 0.001, warmup: 100, "
+                                "scene_tokens: objects, commanded_pose: true",
     # session 12: + the fixtures' positions in the scene (policy.scene_layout)
     "b256_lr1e-3_1500_obj_cmd_lay": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                                     "scene_tokens: objects, commanded_pose: true, "
