@@ -48,6 +48,33 @@ def restore(env, snap: tuple) -> None:
     env.tick += 1  # images of the branch are stale
 
 
+def start_pool(task: str) -> list:
+    """The valid initial states with the shortest setup chain for ``task`` (as eval-tasks)."""
+    from mowm.sim.report import setup_chain
+    from mowm.sim.sequences import valid_initial_states
+
+    chains = [(s, setup_chain(s, task)) for s in valid_initial_states()]
+    shortest = min(len(c) for _, c in chains if c is not None)
+    return [(s, c) for s, c in chains if c is not None and len(c) == shortest]
+
+
+def setup_start(env, pool: list, rng: np.random.Generator, ep_len: int, tries: int = 5) -> bool:
+    """Reset ``env`` to a state of ``pool`` and let the expert run its setup chain (as
+    ``mowm eval-tasks`` does); False when ``tries`` draws all fail."""
+    from mowm.sim.expert import Expert
+    from mowm.sim.report import run_task
+    from mowm.sim.states import scene_obs_for_state
+    from mowm.sim.tasks import Tasks
+
+    oracle = Tasks()
+    for _ in range(tries):
+        state, chain = pool[int(rng.integers(len(pool)))]
+        env.reset(scene_obs=scene_obs_for_state(state, env.layout, rng))
+        if all(run_task(env, Expert(env), oracle, c, ep_len)[0] for c in chain):
+            return True
+    return False
+
+
 def record_branch(env, obs: dict, plan, steps: int) -> list[dict] | None:
     """Frames of one branch: a hold step first (its absolute action is the commanded pose the
     expert starts from, which ``target_obs`` of the next frame reads), then ``steps`` expert
@@ -148,9 +175,6 @@ def main() -> None:
     from mowm.eval.policy import POLICIES, load_policies
     from mowm.eval.worker import make_env
     from mowm.sim.expert import Expert
-    from mowm.sim.report import run_task, setup_chain
-    from mowm.sim.sequences import valid_initial_states
-    from mowm.sim.states import scene_obs_for_state
     from mowm.sim.task_specs import TASK_NAMES
     from mowm.sim.tasks import Tasks
 
@@ -182,18 +206,10 @@ def main() -> None:
             planner = POLICIES.get(f"mowm_{args.variant}")(env, params)
             first = next_id
             for task in tasks:
-                chains = [(s, setup_chain(s, task)) for s in valid_initial_states()]
-                shortest = min(len(c) for _, c in chains if c is not None)
-                pool = [(s, c) for s, c in chains if c is not None and len(c) == shortest]
+                pool = start_pool(task)
                 for k in range(args.starts):
                     rng = np.random.default_rng([args.seed, ord(scene), TASK_NAMES.index(task), k])
-                    for _ in range(5):
-                        state, chain = pool[int(rng.integers(len(pool)))]
-                        env.reset(scene_obs=scene_obs_for_state(state, env.layout, rng))
-                        if all(run_task(env, Expert(env), oracle, c, args.ep_len)[0]
-                               for c in chain):
-                            break
-                    else:
+                    if not setup_start(env, pool, rng, args.ep_len):
                         stats["setup_failed"] += 1
                         continue
                     row = int(rng.choice(phrases[task]))

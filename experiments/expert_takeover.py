@@ -18,9 +18,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from dagger_round import setup_start  # noqa: E402 (the same setup of a start)
 
 
 def main() -> None:
@@ -40,8 +45,6 @@ def main() -> None:
     from mowm.config import load_params
     from mowm.eval.tasks import TaskRunner
     from mowm.sim.expert import Expert
-    from mowm.sim.report import run_task
-    from mowm.sim.states import scene_obs_for_state
     from mowm.sim.task_specs import TASK_NAMES
     from mowm.sim.tasks import Tasks
 
@@ -63,13 +66,7 @@ def main() -> None:
                 for t_switch in [*args.takeover, args.ep_len]:
                     rng = np.random.default_rng([params.base.seed, ord(scene),
                                                  TASK_NAMES.index(task), k])
-                    for _ in range(5):  # the same start for every takeover time
-                        state, chain = pool[int(rng.integers(len(pool)))]
-                        env.reset(scene_obs=scene_obs_for_state(state, env.layout, rng))
-                        if all(run_task(env, Expert(env), oracle, c, args.ep_len)[0]
-                               for c in chain):
-                            break
-                    else:
+                    if not setup_start(env, pool, rng, args.ep_len):  # the same start each time
                         continue
                     t0 = time.perf_counter()
                     obs, start = env.get_obs(), env.get_info()
