@@ -16,6 +16,9 @@ sim:                       # the pybullet play table
   gripper_camera: false    # also render rgb_gripper
   gripper_image_size: 64
   robot_visual: collision  # mesh | collision | box (rendering cost: see `mowm bench sim`)
+  oracle: calvin           # calvin: the task oracle as calvin_env's code computes it (its
+                           # push_object_into lets the robot touch the object at the end);
+                           # strict: as its docstring says (mowm.sim.tasks)
 
 data:                      # `mowm generate-sim-data`: play data in CALVIN's format
   root: data/calvin_sim

@@ -12,6 +12,14 @@ records the wall time, seconds per step and the stage's quality metric; rows are
         --stages train_latent_wm train_pixel_wm train_policy:concat train_policy:none \\
         --seeds 0 1 --out experiments/results/precision_ab.jsonl
     python experiments/precision_ab.py --summary experiments/results/precision_ab.jsonl
+
+The stage ``encoder_chain`` asks whether the ENCODER's pre-training precision matters
+downstream: per arm it pre-trains the encoder in that precision with that seed, caches the
+tokens and trains the latent WM on them (both in the profile's precision, the same seed in the
+two arms of a pair), and records the probe and F's rollout gain over copy-last:
+
+    python experiments/precision_ab.py --run-dir <dir with data/clips, data/text> \
+        --stages encoder_chain --seeds 0 1 2 --out experiments/results/precision_ab_encoder.jsonl
 """
 
 from __future__ import annotations
@@ -42,6 +50,10 @@ STAGES: dict[str, dict[str, Any]] = {
                        "upstream": []},
     "train_policy": {"cmd": ["train-policy", "--variant"], "section": "policy",
                      "out": "policy", "upstream": []},
+    # the encoder's precision, judged by what F makes of its tokens (no upstream models)
+    "encoder_chain": {"cmd": ["pretrain-encoder"], "section": "pretrain_encoder",
+                      "out": "pretrain_encoder", "upstream": [],
+                      "then": [["cache-tokens"], ["train-latent-wm"]]},
 }
 METRICS = {  # the quality metric of each stage (lower is better unless noted)
     "pretrain_encoder": ("probe_r2 (higher)", "loss"),
@@ -49,6 +61,7 @@ METRICS = {  # the quality metric of each stage (lower is better unless noted)
     "train_latent_decoder": ("val_mse",),
     "train_pixel_wm": ("onestep_mse", "copy_mse", "onestep_gain"),
     "train_policy": ("action_mse", "action_mse_first", "gripper_acc"),
+    "encoder_chain": ("probe_r2 (higher)", "rollout_l1", "copy_l1", "rollout_gain"),
 }
 
 
@@ -60,7 +73,12 @@ def prepare(run_dir: Path, d: Path, stage: str, kind: str, seed: int) -> Path:
     """A fresh working directory for one arm: upstream linked, own models/ and checkpoints/."""
     spec = STAGES[stage]
     d.mkdir(parents=True, exist_ok=False)
-    (d / "data").symlink_to(run_dir / "data")
+    if spec.get("then"):  # a chain makes its own tokens: only the clips and text are shared
+        (d / "data").mkdir()
+        for sub in ("clips", "text"):
+            (d / "data" / sub).symlink_to((run_dir / "data" / sub).resolve())
+    else:
+        (d / "data").symlink_to(run_dir / "data")
     (d / "models").mkdir()
     for up in spec["upstream"]:
         (d / "models" / up).symlink_to(run_dir / "models" / up)
@@ -80,9 +98,13 @@ def metrics_of(d: Path, stage: str, variant: str | None) -> dict[str, float]:
         out = out / variant
     state = json.loads((out / "trainer_state.json").read_text())
     m: dict[str, float] = {"steps": state["step"], "loss": state["loss"]}
-    if stage == "pretrain_encoder":
+    if stage in ("pretrain_encoder", "encoder_chain"):
         m["probe_r2 (higher)"] = json.loads((out / "probe.json").read_text())["pretrained"]
-    else:
+    if stage == "encoder_chain":  # the latent WM trained on this encoder's tokens
+        m.update({k: v for k, v in json.loads(
+            (d / "models" / "latent_wm" / "default" / "metrics.json").read_text()).items()
+            if isinstance(v, (int, float))})
+    elif stage != "pretrain_encoder":
         m.update({k: v for k, v in json.loads((out / "metrics.json").read_text()).items()
                   if isinstance(v, (int, float))})
     return m
@@ -92,18 +114,22 @@ def run_arm(run_dir: Path, work: Path, stage: str, variant: str | None, kind: st
             seed: int) -> dict[str, Any]:
     d = arm_dir(work, stage, variant, kind, seed)
     overlay = prepare(run_dir, d, stage, kind, seed)
-    cmd = [sys.executable, "-m", "mowm.cli", *STAGES[stage]["cmd"], *([variant] if variant else []),
-           "--no-progress", "--params", "params.yaml", "--params", str(overlay)]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=d, env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    (d / "log.txt").write_text(proc.stdout + proc.stderr)
-    if proc.returncode != 0:
-        raise RuntimeError(f"{d}: {' '.join(cmd)} failed:\n{proc.stderr[-2000:]}")
+    walls = []
+    for i, sub in enumerate([[*STAGES[stage]["cmd"], *([variant] if variant else [])],
+                             *STAGES[stage].get("then", [])]):
+        cmd = [sys.executable, "-m", "mowm.cli", *sub, "--no-progress", "--params", "params.yaml",
+               "--params", str(overlay)]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=d, env=env, capture_output=True, text=True)
+        walls.append(time.perf_counter() - t0)
+        (d / f"log{i}.txt").write_text(proc.stdout + proc.stderr)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{d}: {' '.join(cmd)} failed:\n{proc.stderr[-2000:]}")
     m = metrics_of(d, stage, variant)
     return {"stage": stage, "variant": variant, "precision": kind, "seed": seed,
-            "wall_s": round(wall, 1), "s_per_step": wall / max(m["steps"], 1), **m}
+            "wall_s": round(walls[0], 1), "s_per_step": walls[0] / max(m["steps"], 1),
+            "chain_wall_s": round(sum(walls), 1), **m}
 
 
 def summary(path: Path) -> str:

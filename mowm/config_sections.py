@@ -52,10 +52,13 @@ class SimConfig:
     gripper_camera: bool = False
     gripper_image_size: int = 64
     robot_visual: str = "collision"
+    oracle: str = "calvin"  # mowm.sim.tasks.ORACLES: calvin_env's code (default) or strict
 
     def __post_init__(self) -> None:
         if self.robot_visual not in ("mesh", "collision", "box"):
             raise ParamsError(f"sim.robot_visual: {self.robot_visual!r} is not mesh|collision|box")
+        if self.oracle not in ("calvin", "strict"):
+            raise ParamsError(f"sim.oracle: {self.oracle!r} is not calvin|strict")
 
 
 @dataclass(frozen=True, kw_only=True)

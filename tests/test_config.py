@@ -128,6 +128,8 @@ def test_bad_enum_names_key(tmp_path: Path) -> None:
     bad = _yaml(tmp_path, "sim: {robot_visual: shiny}\n")
     with pytest.raises(ParamsError, match=r"sim\.robot_visual"):
         load_params(PARAMS, bad)
+    with pytest.raises(ParamsError, match=r"sim\.oracle"):
+        load_params(PARAMS, _yaml(tmp_path, "sim: {oracle: lenient}\n", "o.yaml"))
 
 
 def test_missing_file_named(tmp_path: Path) -> None:

@@ -72,7 +72,7 @@ def episode_config(params: Params) -> EpisodeConfig:
     return EpisodeConfig(seed=params.base.seed, tasks_per_episode=params.data.tasks_per_episode,
                          image_size=s.image_size, gripper_camera=s.gripper_camera,
                          gripper_image_size=s.gripper_image_size, robot_visual=s.robot_visual,
-                         action_noise=params.data.action_noise)
+                         action_noise=params.data.action_noise, oracle=s.oracle)
 
 
 # -------------------------------------------------------------------------------- staging

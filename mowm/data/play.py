@@ -76,6 +76,7 @@ class EpisodeConfig:
     gripper_image_size: int = 64
     robot_visual: str = "collision"
     action_noise: float = 0.0  # DART: std of the noise on the executed arm action (not the label)
+    oracle: str = "calvin"  # sim.oracle: which subtasks count as solved (mowm.sim.tasks)
 
     def fingerprint(self) -> dict[str, Any]:
         """A JSON-able dict; a staged job is reused only when its fingerprint matches (the
@@ -158,7 +159,7 @@ def run_episode(job: Job, cfg: EpisodeConfig, sink: Sink | None = None,
     """
     rng = np.random.default_rng(job.seed_seq(cfg.seed))
     env = PlayTableEnv(job.scene, cfg.env_config(render), seed=int(rng.integers(2**31)))
-    oracle = Tasks()
+    oracle = Tasks(oracle=cfg.oracle)
     try:
         states = valid_initial_states()
         initial = states[int(rng.integers(len(states)))]

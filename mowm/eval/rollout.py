@@ -103,7 +103,8 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
     policy_file = sys.modules[factory.__module__].__file__
     code = sources_digest(["sim/*.py", "eval/*.py", *([policy_file] if policy_file else [])])
     header = {"policy": policy, "scene": scene, "sequences": str(seq_path),
-              "ep_len": ev.ep_len, "chain_length": ev.chain_length, "code": code}
+              "ep_len": ev.ep_len, "chain_length": ev.chain_length, "code": code,
+              "oracle": params.sim.oracle}
     identity = factory_identity(factory, params)
     if identity is not None:
         header["model"] = identity

@@ -117,7 +117,7 @@ class TaskRunner:
 
         t0 = time.perf_counter()
         self._open(scene)
-        oracle = Tasks()
+        oracle = Tasks(oracle=self.params.sim.oracle)
         pool = self._pool(task)
         rng = np.random.default_rng([self.seed, SCENE_IDS[scene], TASK_NAMES.index(task), k])
         for attempt in range(MAX_SETUP_TRIES):  # noqa: B007 (recorded below)
@@ -219,7 +219,8 @@ def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
               "sequences": f"{','.join(cfg.tasks or ('all',))} x {cfg.starts} starts, "
                            f"seed {params.base.seed}"
                            + (", training phrases" if cfg.phrase == "train" else ""),
-              "ep_len": cfg.ep_len, "chain_length": 1, "code": code}
+              "ep_len": cfg.ep_len, "chain_length": 1, "code": code,
+              "oracle": params.sim.oracle}
     identity = factory_identity(factory, params)
     if identity is not None:
         header["model"] = identity

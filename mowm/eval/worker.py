@@ -85,7 +85,7 @@ class ChainRunner:
             self.env.close()  # the factory said no images but its policy wants them
             self.env = make_env(spec.params, spec.scene, True)
             self.policy = factory(self.env, spec.params)
-        self.oracle = Tasks()
+        self.oracle = Tasks(oracle=spec.params.sim.oracle)
 
     def run(self, index: int, state: Mapping[str, Any], tasks: Sequence[str]) -> dict[str, Any]:
         """Evaluate chain ``index``; returns its record for ``results.jsonl``."""

@@ -163,14 +163,17 @@ class PlayTableEnv:
             return {"uid": self.table, "joint_index": self.joints[n],
                     "current_state": self._joint(n)}
 
+        def control(n: str, light: str) -> dict:  # calvin_env's Button/Switch.get_info
+            return {"joint_state": self._joint(n), "logical_state": int(self.lights[light])}
+
         doors = {n: joint(n) for n in DOORS}
         scene_info = {
             "fixed_objects": {"table": {"uid": self.table, "links": dict(self.links),
                                         "contacts": tuple(pb.getContactPoints(bodyA=self.table))}},
             "movable_objects": movable,
             "doors": doors,
-            "buttons": {"base__button": joint("base__button")},
-            "switches": {"base__switch": joint("base__switch")},
+            "buttons": {"base__button": control("base__button", "led")},
+            "switches": {"base__switch": control("base__switch", "lightbulb")},
             "lights": {n: {"uid": self.table, "logical_state": s} for n, s in self.lights.items()},
         }
         return {"robot_info": robot_info, "scene_info": scene_info}

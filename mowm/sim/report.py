@@ -73,7 +73,7 @@ def _job(args: tuple[Params, str, str, int]) -> dict[str, Any]:
     from mowm.sim.states import scene_obs_for_state
 
     env = make_env(params, scene, render=False)
-    oracle = Tasks()
+    oracle = Tasks(oracle=params.sim.oracle)
     names = list(TASK_NAMES)
     rng = np.random.default_rng([params.base.seed, ord(scene), names.index(task)])
     chains = [(s, setup_chain(s, task)) for s in valid_initial_states()]

@@ -11,6 +11,15 @@ arguments to the static check functions below, which follow the semantics of
 CALVIN's ``envs/tasks.py``. Contact tuples are pybullet's 14-field tuples
 returned by ``p.getContactPoints(bodyA=uid)``; field 2 is the other body's uid
 and field 4 the other body's link index. Quaternions are xyzw (pybullet order).
+
+Where calvin_env's code and its docstrings disagree, the oracle follows the code (the behaviour
+every published CALVIN number was measured with); ``ORACLES`` names the readings:
+
+* ``calvin`` (the default): ``push_object_into`` says "the robot may neither touch the object at
+  start nor end", but tests ``robot_uid not in`` a set of (uid, link) pairs, which never holds
+  the bare uid, so the rule never fires. The object must still touch only the source at the start
+  (so a robot contact there fails), while at the end the gripper may still touch it.
+* ``strict``: the docstring's reading, no robot contact at the start or at the end.
 """
 
 from __future__ import annotations
@@ -25,6 +34,8 @@ from scipy.spatial.transform import Rotation
 from mowm.sim.task_specs import CHECK_FUNCTIONS, TASK_SPECS
 
 Info = Mapping[str, Any]
+ORACLES = ("calvin", "strict")
+"""The oracle's readings of calvin_env (the module docstring): ``sim.oracle`` picks one."""
 
 
 def _other_uids(contacts: Iterable[tuple]) -> set[int]:
@@ -60,14 +71,21 @@ def _fixed_link(info: Info, body: str, link: str) -> int:
 class Tasks:
     """CALVIN task oracle built from a ``{name: (function, *args)}`` spec table."""
 
-    def __init__(self, specs: Mapping[str, tuple] = TASK_SPECS) -> None:
-        """Bind each spec's arguments to the named static check function."""
+    def __init__(self, specs: Mapping[str, tuple] = TASK_SPECS, oracle: str = "calvin") -> None:
+        """Bind each spec's arguments to the named static check function; ``oracle`` is one of
+        :data:`ORACLES` (``strict`` also forbids the robot's contact at the end of
+        ``push_object_into``)."""
+        if oracle not in ORACLES:
+            raise ValueError(f"sim.oracle: {oracle!r} is not one of {'|'.join(ORACLES)}")
+        self.oracle = oracle
         self.tasks: dict[str, Callable[..., bool]] = {}
         for name, spec in specs.items():
             fn_name = spec[0] if spec else None
             if fn_name not in CHECK_FUNCTIONS:
                 raise ValueError(f"task {name!r}: unknown check function in spec {spec!r}")
-            self.tasks[name] = partial(getattr(Tasks, fn_name), *spec[1:])
+            extra = {"strict": True} if fn_name == "push_object_into" and oracle == "strict" \
+                else {}
+            self.tasks[name] = partial(getattr(Tasks, fn_name), *spec[1:], **extra)
         self.task_to_id: dict[str, int] = {n: i for i, n in enumerate(self.tasks)}
         self.id_to_task: dict[int, str] = {i: n for n, i in self.task_to_id.items()}
 
@@ -216,16 +234,19 @@ class Tasks:
     def push_object_into(
         obj_name: str | Iterable[str], src_body: str, src_link: str, dest_body: str,
         dest_link: str, start_info: Info | None = None, end_info: Info | None = None,
+        strict: bool = False,
     ) -> bool:
         """True if the object (any of them, for a list) moved from the source to the destination.
 
-        The object must touch only the source (body, link) at the start, touch
-        the destination at the end, and the robot may touch it at neither time.
+        The object must touch only the source (body, link) at the start and touch the
+        destination at the end. ``strict``: the robot may touch it at neither time (calvin_env's
+        docstring); otherwise, as calvin_env's code computes it, the robot may touch it at the
+        end (the module docstring).
         """
         if not isinstance(obj_name, str):
             return any(
                 Tasks.push_object_into(
-                    o, src_body, src_link, dest_body, dest_link, start_info, end_info
+                    o, src_body, src_link, dest_body, dest_link, start_info, end_info, strict
                 )
                 for o in obj_name
             )
@@ -234,7 +255,7 @@ class Tasks:
         dest = (_fixed_uid(end_info, dest_body), _fixed_link(end_info, dest_body, dest_link))
         start_c = _other_body_links(_obj(start_info, obj_name)["contacts"])
         end_c = _other_body_links(_obj(end_info, obj_name)["contacts"])
-        touched_by_robot = robot_uid in {uid for uid, _ in start_c | end_c}
+        touched_by_robot = strict and robot_uid in {uid for uid, _ in start_c | end_c}
         return bool(not touched_by_robot and len(start_c) == 1 and src in start_c and dest in end_c)
 
     @staticmethod

@@ -233,6 +233,8 @@ def test_button_toggles_led(env: PlayTableEnv) -> None:
     _press_button(env)
     assert env.lights["led"] == 1 and env.scene_obs()[5] == 1.0
     assert env.get_info()["scene_info"]["lights"]["led"]["logical_state"] == 1
+    button = env.get_info()["scene_info"]["buttons"]["base__button"]  # as calvin_env names it
+    assert set(button) == {"joint_state", "logical_state"} and button["logical_state"] == 1
     assert _rgba(env, "led_link") != off
     assert env.lights["lightbulb"] == 0
     _press_button(env)
@@ -248,6 +250,8 @@ def test_switch_toggles_lightbulb(env: PlayTableEnv) -> None:
         env.step(np.zeros(7))
     assert env.lights["lightbulb"] == 1 and env.scene_obs()[4] == 1.0
     assert env.get_info()["scene_info"]["lights"]["lightbulb"]["logical_state"] == 1
+    switch = env.get_info()["scene_info"]["switches"]["base__switch"]
+    assert switch["logical_state"] == 1 and switch["joint_state"] == pytest.approx(0.075, abs=2e-3)
     assert _rgba(env, "light_link") != off and env.lights["led"] == 0
     assert env._joint("base__switch") == pytest.approx(0.075, abs=2e-3)  # friction holds it
     pb.resetJointState(env.table, j, 0.0)

@@ -74,8 +74,8 @@ def make_info(
                 "base__slide": {"uid": TABLE, "joint_index": 0, "current_state": slide},
                 "base__drawer": {"uid": TABLE, "joint_index": 1, "current_state": drawer},
             },
-            "buttons": {"base__button": {"uid": TABLE, "joint_index": 2, "current_state": 0.0}},
-            "switches": {"base__switch": {"uid": TABLE, "joint_index": 3, "current_state": 0.0}},
+            "buttons": {"base__button": {"joint_state": 0.0, "logical_state": led}},
+            "switches": {"base__switch": {"joint_state": 0.0, "logical_state": lightbulb}},
             "lights": {"lightbulb": {"logical_state": lightbulb}, "led": {"logical_state": led}},
         },
     }
@@ -246,8 +246,17 @@ def test_push_into_drawer(oracle: Tasks) -> None:
     start = make_info()
     end = make_info({"block_blue": {"pos": (0.1, -0.2, 0.35), "touch": [DRAWER]}})
     assert oracle.get_task_info(start, end) == {"push_into_drawer"}
+    # calvin_env's code lets the gripper still touch the pushed block at the end; strict does not
     touched = make_info({"block_blue": {"pos": (0.1, -0.2, 0.35), "touch": [DRAWER, (ROBOT, 9)]}})
-    assert "push_into_drawer" not in oracle.get_task_info(start, touched)
+    assert "push_into_drawer" in oracle.get_task_info(start, touched)
+    assert "push_into_drawer" not in Tasks(oracle="strict").get_task_info(start, touched)
+    assert Tasks(oracle="strict").get_task_info(start, end) == {"push_into_drawer"}
+    # a robot contact at the start fails in both readings (the block touches more than its source)
+    held = make_info({"block_blue": {"touch": [TABLE_TOP, (ROBOT, 9)]}})
+    for reading in ("calvin", "strict"):
+        assert "push_into_drawer" not in Tasks(oracle=reading).get_task_info(held, end)
+    with pytest.raises(ValueError, match="sim.oracle"):
+        Tasks(oracle="lenient")
     from_slider = make_info({"block_blue": {"touch": [PLANK]}})
     assert "push_into_drawer" not in oracle.get_task_info(from_slider, end)
     # at the start the block must touch the table top and nothing else

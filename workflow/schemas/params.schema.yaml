@@ -19,6 +19,7 @@ properties:
       gripper_camera: {type: boolean}
       gripper_image_size: {type: integer, minimum: 16, maximum: 512}
       robot_visual: {type: string, enum: [mesh, collision, box]}
+      oracle: {type: string, enum: [calvin, strict]}
   data:
     type: object
     additionalProperties: false
