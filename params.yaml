@@ -22,7 +22,7 @@ sim:                       # the pybullet play table
 
 data:                      # `mowm generate-sim-data`: play data in CALVIN's format
   root: data/calvin_sim
-  format: calvin           # the reader of data.root (mowm.data.formats; AgileX is next)
+  format: calvin           # the reader of data.root: calvin | agilex (mowm.data.formats)
   train_scenes: [A, B, C]  # training/ split
   val_scenes: [D]          # validation/ split (the unseen scene)
   episodes_per_scene: 20   # ~28 demonstrated subtasks per task over A, B, C. The `state` policy's

@@ -66,7 +66,7 @@ class DataConfig:
     """Play data generation in CALVIN's format."""
 
     root: str = "data/calvin_sim"
-    format: str = "calvin"  # the reader of data.root (mowm.data.formats): calvin
+    format: str = "calvin"  # the reader of data.root (mowm.data.formats): calvin | agilex
     train_scenes: tuple[str, ...] = ("A", "B", "C")
     val_scenes: tuple[str, ...] = ("D",)
     episodes_per_scene: int = 20  # ~28 demonstrated subtasks per task over A, B, C

@@ -17,13 +17,16 @@ On disk, per split, ``<clips.root>/<profile>/<split>/``:
 
 * ``frames.npy``: uint8 ``[F, H, W, 3]`` of exactly the frames the clips use (memory-mappable);
 * ``index.npz``: per frame row ``frame_ids``, ``robot_obs``, ``scene_obs``, ``target_obs``
-  (the controller's commanded TCP pose before the frame's action, xyz + euler: the previous
-  frame's absolute ``actions``, the measured TCP at an episode's first frame), ``frame_scene``
+  (the controller's commanded target before the frame's action: for CALVIN the TCP pose, xyz +
+  euler, the previous frame's absolute ``actions``, the measured TCP at an episode's first
+  frame; for AgileX the previous ``/action``, qpos at the first frame), ``frame_scene``
   (the row's entry of meta ``scenes``, the split's ``scene_info`` names; -1 outside them); per clip
   ``clip_frame_ids`` / ``clip_frame_rows`` ``[N, T+1]``, ``action_slice`` ``[N, 2]`` (source
   frame ids, stop exclusive), ``actions`` ``[N, chunk, 7]``, ``lang_index``, ``episode``,
   ``in_window``;
-* ``meta.json``: source path, params, counts, the annotations' text and task names.
+* ``meta.json``: source path, params, counts, the annotations' text and task names, and the
+  format's :class:`~mowm.data.formats.FrameLayout` (``layout``: the vector widths; CALVIN's
+  15 / 24 / 7, AgileX's 14 / 0 / 14).
 
 The profile directory is written inside :func:`~mowm.data.calvin.atomic_dir` (temp then
 rename), and every byte depends only on the source data and params (fixed zip timestamps).
@@ -45,15 +48,8 @@ from torch.utils.data import Dataset
 from tqdm import tqdm
 
 from mowm.config import ClipsConfig, Params
-from mowm.data.calvin import (
-    ROBOT_OBS_DIM,
-    SCENE_OBS_DIM,
-    SPLITS,
-    CalvinSplit,
-    DatasetError,
-    atomic_dir,
-)
-from mowm.data.formats import open_dataset_split
+from mowm.data.calvin import SPLITS, CalvinSplit, DatasetError, atomic_dir
+from mowm.data.formats import CALVIN_LAYOUT, open_dataset_split
 
 FORMAT = "mowm-clips/1"
 INDEX_FILE = "index.npz"
@@ -141,13 +137,14 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
     rows = np.searchsorted(frame_ids, plan.frame_ids)
     out.mkdir(parents=True, exist_ok=True)
     size = cfg.image_size
+    lay = getattr(split, "layout", CALVIN_LAYOUT)  # what the format's frames hold
     store = np.lib.format.open_memmap(out / FRAMES_FILE, mode="w+", dtype=np.uint8,
                                       shape=(len(frame_ids), size, size, 3))
-    robot_obs = np.zeros((len(frame_ids), ROBOT_OBS_DIM), np.float32)
-    scene_obs = np.zeros((len(frame_ids), SCENE_OBS_DIM), np.float32)
-    rel = np.zeros((len(action_ids), 7), np.float32)
-    # the controller's commanded pose before frame k's action: frame k-1's absolute action,
-    # the measured TCP at an episode's first frame (a reset sets the target there)
+    robot_obs = np.zeros((len(frame_ids), lay.robot_obs), np.float32)
+    scene_obs = np.zeros((len(frame_ids), lay.scene_obs), np.float32)
+    rel = np.zeros((len(action_ids), lay.action_dim), np.float32)
+    # the controller's commanded target before frame k's action: frame k-1's absolute target,
+    # the measured state at an episode's first frame (a reset sets the target there)
     ep_starts = np.sort(split.ep_start_end_ids[:, 0])
     first = ep_starts[np.searchsorted(ep_starts, frame_ids, side="right") - 1] == frame_ids
     prev_ids = frame_ids[~first] - 1
@@ -159,11 +156,13 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
     r = a = 0
     for i, fid in enumerate(tqdm(wanted, desc=f"preprocess {split.path.name}", unit="frame",
                                  disable=not progress, leave=False)):
-        keys = (["rel_actions"] if is_action[i] else []) + (["actions"] if is_prev[i] else []) \
-            + (["rgb_static", "robot_obs", "scene_obs"] if is_frame[i] else [])
+        keys = [lay.action_key] if is_action[i] else []
+        if is_prev[i] and lay.target_key not in keys:
+            keys.append(lay.target_key)
+        keys += ["rgb_static", "robot_obs", "scene_obs"] if is_frame[i] else []
         f = split.frame(int(fid), keys)
         if is_prev[i]:
-            prev_actions[int(fid)] = np.asarray(f["actions"], np.float32)[:6]
+            prev_actions[int(fid)] = np.asarray(f[lay.target_key], np.float32)[:lay.target_dim]
         if is_frame[i]:
             img = f["rgb_static"]
             if source_shape is None:
@@ -176,7 +175,7 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
             robot_obs[r], scene_obs[r] = f["robot_obs"], f["scene_obs"]
             r += 1
         if is_action[i]:
-            rel[a] = f["rel_actions"]
+            rel[a] = f[lay.action_key]
             a += 1
     store.flush()
     del store
@@ -185,7 +184,7 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
     for i, name in enumerate(scene_names):
         lo, hi = split.scene_info[name]
         frame_scene[(frame_ids >= lo) & (frame_ids <= hi)] = i
-    target_obs = robot_obs[:, :6].copy()
+    target_obs = robot_obs[:, :lay.target_dim].copy()
     for row in np.flatnonzero(~first):
         target_obs[row] = prev_actions[int(frame_ids[row]) - 1]
     act_rows = np.searchsorted(action_ids, plan.action_start)[:, None] + np.arange(chunk)
@@ -209,6 +208,7 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
                    "action_frames": len(action_ids)},
         "lang": {"ann": [str(x) for x in lang["ann"]], "task": [str(x) for x in lang["task"]]},
         "scenes": scene_names,
+        "layout": asdict(lay),
     }
     _write_json(out / META_FILE, meta)
     return meta
@@ -277,7 +277,8 @@ class ClipDataset(LazyFrames, Dataset):
     """The clips of one split; item ``i`` is a dict of
 
     ``frames`` float [T+1, 3, H, W] in [0, 1] (current frame first), ``actions`` float
-    [chunk, 7] (``rel_actions`` from the current frame on), ``robot_obs`` float [15] (current
+    [chunk, A] (the action labels from the current frame on: CALVIN's 7-d ``rel_actions``,
+    AgileX's 14 joint targets), ``robot_obs`` float [15 or 14] (current
     frame), ``lang_index`` (into the source split's ``lang`` and :attr:`anns`), ``task`` (str)
     and ``frame_rows`` long [T+1] (rows of the frame store, what per-frame caches index).
     ``in_window_only`` keeps only the clips that end inside their annotated window.

@@ -6,18 +6,22 @@ What ``mowm preprocess`` (:mod:`mowm.data.clips`) needs of a split:
 * ``path`` (a :class:`~pathlib.Path`; its name is the split's);
 * ``ep_start_end_ids``: [N, 2] inclusive frame ranges of the episodes;
 * ``lang``: CALVIN's annotation dict (``info.indx`` windows, ``language.ann`` / ``task``);
-* ``frame(idx, keys)``: the arrays of one frame (``rgb_static`` [H, W, 3] uint8, ``robot_obs``
-  [15], ``scene_obs`` [24], ``rel_actions`` [7]) and ``frame_path(idx)``, the file an error
-  names.
+* ``scene_info``: ``{scene name: [start, end]}`` (empty where the format has no scenes);
+* ``layout``: a :class:`FrameLayout`, what the frames hold and how wide;
+* ``frame(idx, keys)``: the arrays of one frame (``rgb_static`` [H, W, 3] uint8, ``robot_obs``,
+  ``scene_obs``, the layout's action and target keys) and ``frame_path(idx)``, the file an
+  error names.
 
-Today: ``calvin`` (CALVIN's own layout, which ``mowm generate-sim-data`` writes too:
-:mod:`mowm.data.calvin`). A new format (the AgileX HDF5 episodes, issue 17) is one module that
-registers its ``open_split`` here and is listed in :data:`FORMAT_MODULES`.
+Registered: ``calvin`` (CALVIN's own layout, which ``mowm generate-sim-data`` writes too:
+:mod:`mowm.data.calvin`) and ``agilex`` (ACT-style HDF5 episodes of a dual-arm AgileX rig:
+:mod:`mowm.data.agilex`). A new format is one module that registers its ``open_split`` here
+and is listed in :data:`FORMAT_MODULES`.
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 from mowm.registry import Registry, import_plugins
@@ -27,8 +31,31 @@ class OpenSplit(Protocol):
     def __call__(self, root: str | os.PathLike[str], split: str) -> Any: ...
 
 
+@dataclass(frozen=True)
+class FrameLayout:
+    """What a format's frames hold, as the clips (:mod:`mowm.data.clips`) store them.
+
+    ``robot_obs`` / ``scene_obs``: the widths of the proprioceptive and the privileged scene
+    vector (0: the format has none); ``action_key`` / ``action_dim``: the frame key and width of
+    the policy's action label; ``target_key`` / ``target_dim``: the frame key of the commanded
+    absolute target and how many of its leading values ``target_obs`` keeps (the previous
+    frame's target; ``robot_obs[:target_dim]`` at an episode's first frame).
+    """
+
+    robot_obs: int
+    scene_obs: int
+    action_key: str
+    action_dim: int
+    target_key: str
+    target_dim: int
+
+
+CALVIN_LAYOUT = FrameLayout(robot_obs=15, scene_obs=24, action_key="rel_actions", action_dim=7,
+                            target_key="actions", target_dim=6)
+"""CALVIN: robot_obs (15), scene_obs (24), 7-d relative actions, the absolute TCP target."""
+
 DATASETS: Registry[OpenSplit] = Registry("dataset format")
-FORMAT_MODULES: tuple[str, ...] = ("mowm.data.calvin",)
+FORMAT_MODULES: tuple[str, ...] = ("mowm.data.calvin", "mowm.data.agilex")
 
 
 def open_dataset_split(fmt: str, root: str | os.PathLike[str], split: str) -> Any:
@@ -37,4 +64,5 @@ def open_dataset_split(fmt: str, root: str | os.PathLike[str], split: str) -> An
     return DATASETS.get(fmt)(root, split)
 
 
-__all__ = ["DATASETS", "FORMAT_MODULES", "OpenSplit", "open_dataset_split"]
+__all__ = ["CALVIN_LAYOUT", "DATASETS", "FORMAT_MODULES", "FrameLayout", "OpenSplit",
+           "open_dataset_split"]

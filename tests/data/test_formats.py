@@ -20,5 +20,6 @@ def test_calvin_is_registered_and_opens_a_split(tmp_path: Path) -> None:
 
 
 def test_unknown_format_names_the_known_ones(tmp_path: Path) -> None:
-    with pytest.raises(KeyError, match="unknown dataset format 'hdf5'; known: calvin"):
+    known = "(calvin, agilex|agilex, calvin)"
+    with pytest.raises(KeyError, match=f"unknown dataset format .hdf5.; known: {known}"):
         open_dataset_split("hdf5", tmp_path, "training")

@@ -25,7 +25,7 @@ properties:
     additionalProperties: false
     properties:
       root: {type: string}
-      format: {type: string, enum: [calvin]}
+      format: {type: string, enum: [calvin, agilex]}
       train_scenes: {type: array, items: {type: string, enum: [A, B, C, D]}, minItems: 1}
       val_scenes: {type: array, items: {type: string, enum: [A, B, C, D]}, minItems: 1}
       episodes_per_scene: {type: integer, minimum: 1}
