@@ -37,6 +37,19 @@ data:                      # `mowm generate-sim-data`: play data in CALVIN's for
                            # from the previous task's end that every evaluation start needs
                            # (`state` task success 0.088 with 64, 0.132 whole; policy_recipe.md)
 
+agilex:                    # `mowm generate-agilex-data`: the embedded dual-arm table (paper 4.1's
+                           # AgileX stand-in: two 6-joint arms + grippers, three cameras, 30 Hz)
+  root: data/agilex_sim    # <root>/{training,validation}/episode_<n>.hdf5, AgileX's HDF5 layout
+                           # (read it with data.format: agilex, data.root: <root>)
+  tasks: [fold_cloth, push_together]   # mowm.sim.agilex.tasks
+  episodes_per_task: 20    # successful expert demonstrations per task (training split)
+  val_episodes_per_task: 4
+  max_tries: 5             # scenes drawn again after an expert failure, per episode
+  image_size: 64           # each camera's images are image_size x image_size
+  robot_visual: box        # box | mesh (the arms' meshes cost ~25x the render time)
+  control_hz: 30           # the paper's AgileX rate; 240 Hz physics
+  workers: 2
+
 eval:                      # CALVIN-protocol evaluation (`mowm eval`)
   ep_len: 360              # max steps per subtask (CALVIN's EP_LEN)
   chain_length: 5

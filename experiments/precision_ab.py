@@ -99,7 +99,11 @@ def metrics_of(d: Path, stage: str, variant: str | None) -> dict[str, float]:
     state = json.loads((out / "trainer_state.json").read_text())
     m: dict[str, float] = {"steps": state["step"], "loss": state["loss"]}
     if stage in ("pretrain_encoder", "encoder_chain"):
-        m["probe_r2 (higher)"] = json.loads((out / "probe.json").read_text())["pretrained"]
+        probe = json.loads((out / "probe.json").read_text())["pretrained"]
+        if isinstance(probe, dict):  # per-dimension R^2: one near-constant dimension can sink
+            # the mean (R^2 -245 on a block's height), so the median over dimensions is kept
+            probe = statistics.median(r for r in probe["r2_per_dim"] if r is not None)
+        m["probe_r2 (higher)"] = probe
     if stage == "encoder_chain":  # the latent WM trained on this encoder's tokens
         m.update({k: v for k, v in json.loads(
             (d / "models" / "latent_wm" / "default" / "metrics.json").read_text()).items()

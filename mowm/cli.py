@@ -17,6 +17,7 @@ from mowm.registry import import_plugins
 
 COMMAND_MODULES = (
     "mowm.data.generate",
+    "mowm.sim.agilex.generate",
     "mowm.data.preprocess",
     "mowm.encoders.embed",
     "mowm.encoders.pretrain",

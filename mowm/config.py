@@ -19,6 +19,7 @@ from typing import Any
 import yaml
 
 from mowm.config_sections import (  # noqa: F401 (re-exported)
+    AgilexConfig,
     BaseConfig,
     ClipsConfig,
     DataConfig,
@@ -52,6 +53,7 @@ class Params:
     base: BaseConfig = field(default_factory=BaseConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     data: DataConfig = field(default_factory=DataConfig)
+    agilex: AgilexConfig = field(default_factory=AgilexConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     sim_report: SimReportConfig = field(default_factory=SimReportConfig)
     rollout: RolloutConfig = field(default_factory=RolloutConfig)

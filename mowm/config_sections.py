@@ -84,6 +84,30 @@ class DataConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class AgilexConfig:
+    """``mowm generate-agilex-data``: the embedded dual-arm table (paper 4.1's AgileX platform)."""
+
+    root: str = "data/agilex_sim"
+    tasks: tuple[str, ...] = ("fold_cloth", "push_together")
+    episodes_per_task: int = 20
+    val_episodes_per_task: int = 4
+    max_tries: int = 5
+    image_size: int = 64
+    robot_visual: str = "box"
+    control_hz: int = 30
+    workers: int = 2
+
+    def __post_init__(self) -> None:  # task names: the schema's enum (= mowm.sim.agilex.TASKS)
+        if not self.tasks or len(set(self.tasks)) != len(self.tasks):
+            raise ParamsError(f"agilex.tasks: {list(self.tasks)} must be distinct and non-empty")
+        if self.robot_visual not in ("box", "mesh"):
+            raise ParamsError(f"agilex.robot_visual: {self.robot_visual!r} is not box|mesh")
+        if 240 % self.control_hz:
+            raise ParamsError(f"agilex.control_hz: {self.control_hz} does not divide the "
+                              "240 Hz physics rate")
+
+
+@dataclass(frozen=True, kw_only=True)
 class EvalConfig:
     """CALVIN-protocol evaluation."""
 

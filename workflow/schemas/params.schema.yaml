@@ -34,6 +34,21 @@ properties:
       workers: {type: integer, minimum: 1}
       ann_window: {type: integer, minimum: 8}
       action_noise: {type: number, minimum: 0}
+  agilex:
+    type: object
+    additionalProperties: false
+    properties:
+      root: {type: string}
+      tasks:
+        type: array
+        items: {type: string, enum: [fold_cloth, push_together]}
+      episodes_per_task: {type: integer, minimum: 1}
+      val_episodes_per_task: {type: integer, minimum: 1}
+      max_tries: {type: integer, minimum: 1}
+      image_size: {type: integer, minimum: 16, maximum: 512}
+      robot_visual: {type: string, enum: [box, mesh]}
+      control_hz: {type: integer, minimum: 1, maximum: 240}
+      workers: {type: integer, minimum: 1}
   eval:
     type: object
     additionalProperties: false
