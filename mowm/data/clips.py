@@ -49,7 +49,7 @@ from tqdm import tqdm
 
 from mowm.config import ClipsConfig, Params
 from mowm.data.calvin import SPLITS, CalvinSplit, DatasetError, atomic_dir
-from mowm.data.formats import CALVIN_LAYOUT, open_dataset_split
+from mowm.data.formats import CALVIN_LAYOUT, FrameLayout, open_dataset_split
 
 FORMAT = "mowm-clips/1"
 INDEX_FILE = "index.npz"
@@ -254,6 +254,13 @@ def load_index(split_dir: str | os.PathLike[str]) -> tuple[dict[str, np.ndarray]
     return index, meta
 
 
+def clips_layout(split_dir: str | os.PathLike[str]) -> FrameLayout:
+    """The :class:`~mowm.data.formats.FrameLayout` a clips split was built with (CALVIN's for
+    clips written before the layout was recorded)."""
+    _, meta = load_index(split_dir)
+    return FrameLayout(**meta["layout"]) if "layout" in meta else CALVIN_LAYOUT
+
+
 class LazyFrames:
     """Mixin of the datasets that read a clips split's frame store: :attr:`frames` memory-maps
     ``<path>/frames.npy`` on first use, and pickling drops the map, so that each DataLoader
@@ -314,5 +321,6 @@ class ClipDataset(LazyFrames, Dataset):
         }
 
 
-__all__ = ["ClipDataset", "ClipPlan", "LazyFrames", "build_split", "clips_dir", "load_index",
+__all__ = ["ClipDataset", "ClipPlan", "LazyFrames", "build_split", "clips_dir", "clips_layout",
+           "load_index",
            "plan_clips", "preprocess", "resize_image", "save_npz"]

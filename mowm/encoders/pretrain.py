@@ -56,8 +56,8 @@ def run(args: argparse.Namespace, params: Params) -> int:
     probe = summary["probe"]
     pre, rnd, many = probe["pretrained"]["r2"], probe["random"]["r2"], probe["random_seeds"]
     print(f"pretrain-encoder: {summary['steps']} steps, final loss {summary['loss']:.4f}; "
-          f"probe R^2 to scene_obs (held out): pre-trained {pre:.3f}, random init {rnd:.3f} "
-          f"({many['mean']:.3f} +- {many['std']:.3f} over {len(many['seeds'])} inits)")
+          f"probe R^2 to {probe['target']} (held out): pre-trained {pre:.3f}, random init "
+          f"{rnd:.3f} ({many['mean']:.3f} +- {many['std']:.3f} over {len(many['seeds'])} inits)")
     print(f"pretrain-encoder: wrote {summary['model_dir']}")
     return 0
 
@@ -65,7 +65,9 @@ def run(args: argparse.Namespace, params: Params) -> int:
 # ------------------------------------------------------------------------------ data
 class FrameDataset:
     """The stills of a clips split's frame store: item ``i`` is float [3, H, W] in [0, 1]
-    (row ``i`` of ``frames.npy``); :attr:`scene_obs` [F, 24] is the index's per-row state."""
+    (row ``i`` of ``frames.npy``); :attr:`scene_obs` [F, 24] is the index's per-row state and
+    :attr:`probe_target` what the probe regresses: ``scene_obs``, or ``robot_obs`` where the
+    format has no scene state (AgileX: the 14 joints, which the top camera sees)."""
 
     def __init__(self, split_dir: str | os.PathLike[str]) -> None:
         import numpy as np
@@ -76,6 +78,8 @@ class FrameDataset:
         self.path = Path(split_dir)
         index, self.meta = load_index(self.path)
         self.scene_obs = index["scene_obs"]
+        self.probe_target = "scene_obs" if self.scene_obs.shape[-1] else "robot_obs"
+        self.targets = index[self.probe_target]
         try:
             self.frames = np.load(self.path / FRAMES_FILE, mmap_mode="r")
         except (OSError, ValueError) as e:
@@ -149,10 +153,10 @@ def run_probe(params: Params, encoder_path: Path, ds: FrameDataset) -> dict[str,
 
     sec, grid = params.pretrain_encoder, params.tokens.grid
     rows = probe_rows(len(ds), sec.probe_frames)
-    frames, targets = ds.frames[rows], ds.scene_obs[rows]
+    frames, targets = ds.frames[rows], ds.targets[rows]
     pretrained = load_encoder(encoder_path)
     out: dict[str, Any] = {"split": ds.path.name, "frames": len(rows), "grid": grid,
-                           "target": "scene_obs", "encoder_hash": encoder_hash(encoder_path)}
+                           "target": ds.probe_target, "encoder_hash": encoder_hash(encoder_path)}
 
     def score(model: VJEPA2Model) -> dict[str, Any]:
         feats = token_features(model, frames, grid)

@@ -1,7 +1,8 @@
 """Linear probe of frozen encoder tokens: does an encoder's output carry the scene state?
 
 Features are the flattened pooled tokens of a frame (``[grid*grid*D]``, what the world models
-read); targets are the frame's ``scene_obs`` (CALVIN's 24 scene dims). A ridge regression on
+read); targets are the frame's ``scene_obs`` (CALVIN's 24 scene dims; AgileX's clips have none,
+and their 14 joint angles are the target). A ridge regression on
 standardised features is fit in closed form on one part of the frames and scored by R^2 on a
 held-out part. Consecutive frames are near-duplicates, so the split is by contiguous blocks of
 the frame order (:func:`block_split`), never by random frames; target dims that are (nearly)

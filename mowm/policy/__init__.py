@@ -30,6 +30,7 @@ from typing import Any
 import torch
 
 from mowm.config import PolicyConfig
+from mowm.data.formats import CALVIN_LAYOUT
 from mowm.policy.fusion import FUSIONS, build_fusion
 from mowm.policy.head import DiffusionHead, HeadCondition
 from mowm.policy.normalize import (
@@ -76,6 +77,9 @@ class Policy(SavedModel):
         self.c_low, self.c_latent, self.d_text = c_low, c_latent, d_text
         self.n_tokens, self.image_size, self.T, self.chunk = n_tokens, image_size, T, chunk
         self.action_dim, self.state_dim = action_dim, state_dim
+        # CALVIN's 7-d actions end in a binary gripper (+-1, snapped when sampling); AgileX's
+        # 14 joint targets are continuous, grippers included
+        self.binary_gripper = action_dim == CALVIN_LAYOUT.action_dim
         self.extra: dict[str, Any] = {}  # saved with the config (e.g. world model hashes)
         self.fusion = build_fusion(variant, cfg, c_low=c_low, c_latent=c_latent, d_text=d_text,
                                    n_tokens=n_tokens, image_size=image_size)
@@ -157,11 +161,11 @@ class Policy(SavedModel):
     @torch.no_grad()
     def sample(self, batch: Mapping[str, Any], generator: torch.Generator | None = None,
                snap: bool = False) -> torch.Tensor:
-        """An action chunk [B, chunk, 7] in raw action units (sampler of ``policy.sampler``;
-        call ``.eval()`` first); ``snap`` maps the gripper entry onto CALVIN's exact +-1
-        (:func:`snap_gripper`)."""
+        """An action chunk [B, chunk, action_dim] in raw action units (sampler of
+        ``policy.sampler``; call ``.eval()`` first); ``snap`` maps CALVIN's gripper entry onto
+        its exact +-1 (:func:`snap_gripper`; AgileX's continuous joints are left as sampled)."""
         a = self.action_norm.unnormalize(self.head.sample(self.condition(batch), generator))
-        return snap_gripper(a) if snap else a
+        return snap_gripper(a) if snap and self.binary_gripper else a
 
     def config_dict(self) -> dict[str, Any]:
         """Constructor arguments, as saved in ``model_config.json``."""

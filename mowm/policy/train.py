@@ -36,6 +36,8 @@ def evaluate(model: Any, batch: dict[str, torch.Tensor], execute: int) -> dict[s
     model.train(was)
     target = batch["actions"]
     err = (pred - target) ** 2
+    if not model.binary_gripper:  # AgileX's joint targets: every dimension is continuous
+        return {"action_mse": float(err.mean()), "action_mse_first": float(err[:, :execute].mean())}
     return {"action_mse": float(err[..., :6].mean()),
             "action_mse_first": float(err[:, :execute, :6].mean()),
             "gripper_acc": float((pred[..., 6] == target[..., 6].sign()).float().mean())}
@@ -44,6 +46,7 @@ def evaluate(model: Any, batch: dict[str, torch.Tensor], execute: int) -> dict[s
 def train_policy(params: Params, variant: str, *, progress: bool = True,
                  track: bool = True) -> dict[str, Any]:
     """Train the policy of ``variant``; returns a summary (``out``, ``metrics``, ...)."""
+    from mowm.data.clips import clips_layout
     from mowm.encoders.text import load_text_embeddings
     from mowm.io import atomic_dir
     from mowm.paths import ckpt_dir, clips_split, model_dir, text_file
@@ -73,10 +76,15 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     c_low = shapes["phi_pixel"][-1] if "phi_pixel" in shapes else 1
     c_latent = shapes["phi_latent"][-1] if "phi_latent" in shapes else 1
     n_tokens = next(iter(shapes.values()))[2] if shapes else params.tokens.grid ** 2
+    layout = clips_layout(clips_split(params, "training"))  # CALVIN's 7-d or AgileX's 14-d
+    if fusion.needs_scene and not layout.scene_obs:
+        raise ValueError(f"policy.variants: {variant!r} reads scene_obs, which these clips "
+                         f"(data.format {params.data.format}) do not have; drop it from the list")
     seed_everything(params.base.seed)
     model = Policy(cfg, variant, c_low=c_low, c_latent=c_latent, d_text=text.dim,
                    n_tokens=n_tokens, image_size=clips.image_size, T=clips.T,
-                   chunk=clips.chunk_len)
+                   chunk=clips.chunk_len, action_dim=layout.action_dim,
+                   state_dim=layout.robot_obs)
     train = PolicyClips(clips_split(params, "training"), features_dir(params, "training"), text,
                         model.needs(), hashes=hashes, paraphrases=cfg.paraphrases)
     val = PolicyClips(clips_split(params, "validation"), features_dir(params, "validation"),
@@ -132,8 +140,9 @@ def run(args: argparse.Namespace, params: Params) -> int:
     m = s["metrics"]
     print(f"train-policy {args.variant}: {m['step']} steps, {s['parameters'] / 1e6:.2f}M "
           f"params, {s['seconds']:.0f} s; val action_mse {m['action_mse']:.4f} (first "
-          f"executed {m['action_mse_first']:.4f}), gripper acc {m['gripper_acc']:.3f} -> "
-          f"{s['out']}")
+          f"executed {m['action_mse_first']:.4f})"
+          + (f", gripper acc {m['gripper_acc']:.3f}" if "gripper_acc" in m else "")
+          + f" -> {s['out']}")
     print(json.dumps(m))
     return 0
 

@@ -8,7 +8,7 @@ properties:
     additionalProperties: false
     properties:
       seed: {type: integer, minimum: 0}
-      profile: {type: string, enum: [default, smoke, paper]}
+      profile: {type: string, enum: [default, smoke, paper, agilex, agilex_smoke]}
       threads: {type: [integer, "null"], minimum: 1}
       precision: {type: string, enum: [fp32, bf16]}
   sim:
