@@ -49,6 +49,9 @@ agilex:                    # `mowm generate-agilex-data`: the embedded dual-arm 
   robot_visual: box        # box | mesh (the arms' meshes cost ~25x the render time)
   control_hz: 30           # the paper's AgileX rate; 240 Hz physics
   workers: 2
+  eval_seeds: [0, 1, 2]    # `mowm eval-agilex`: per seed its own scenes and sampler noise
+  eval_episodes: 4         # closed-loop episodes per task and seed
+  ep_len: 200              # control steps an episode may take (the expert: 65-111)
 
 eval:                      # CALVIN-protocol evaluation (`mowm eval`)
   ep_len: 360              # max steps per subtask (CALVIN's EP_LEN)

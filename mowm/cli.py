@@ -18,6 +18,7 @@ from mowm.registry import import_plugins
 COMMAND_MODULES = (
     "mowm.data.generate",
     "mowm.sim.agilex.generate",
+    "mowm.sim.agilex.rollout",
     "mowm.data.preprocess",
     "mowm.encoders.embed",
     "mowm.encoders.pretrain",

@@ -96,6 +96,9 @@ class AgilexConfig:
     robot_visual: str = "box"
     control_hz: int = 30
     workers: int = 2
+    eval_seeds: tuple[int, ...] = (0, 1, 2)
+    eval_episodes: int = 4
+    ep_len: int = 200
 
     def __post_init__(self) -> None:  # task names: the schema's enum (= mowm.sim.agilex.TASKS)
         if not self.tasks or len(set(self.tasks)) != len(self.tasks):

@@ -205,7 +205,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace, params: Params) -> int:
-    """CLI entry; 0 on success."""
+    """CLI entry; 0 on success. With ``data.format: agilex`` it renders Table 3
+    (:mod:`mowm.report.table3`) instead of the CALVIN tables."""
+    if params.data.format == "agilex":
+        from mowm.report.table3 import PAGE, render_table3
+
+        s = render_table3(params)
+        print(f"render-report: {len(s['rows'])} variants -> {s['out']}/{PAGE}")
+        return 0
     s = render_report(params, tracking=not args.no_tracking)
     print(f"render-report: {len(s['rows'])} variants, {len(s['figures'])} figures -> "
           f"{s['out']}/" + ", ".join(PAGES))

@@ -49,6 +49,9 @@ properties:
       robot_visual: {type: string, enum: [box, mesh]}
       control_hz: {type: integer, minimum: 1, maximum: 240}
       workers: {type: integer, minimum: 1}
+      eval_seeds: {type: array, items: {type: integer, minimum: 0}, minItems: 1}
+      eval_episodes: {type: integer, minimum: 1}
+      ep_len: {type: integer, minimum: 1}
   eval:
     type: object
     additionalProperties: false
