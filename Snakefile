@@ -64,14 +64,29 @@ include: "workflow/rules/policy.smk"
 include: "workflow/rules/report.smk"
 
 
-rule all:
-    input:
-        config["data"]["root"],
-        f"{config['clips']['root']}/{PROFILE}",
-        f"{RESULTS}/eval/expert_{config['eval']['scene']}/results.json",
-        LATENT_DECODER,
-        PIXEL_VIZ,
-        expand(f"{RESULTS}/eval/mowm_{{variant}}_{EVAL_SCENE}", variant=VARIANTS),
-        rules.render_report.output.table1,
-        rules.render_report.output.table2,
-    default_target: True
+if config["data"]["format"] == "agilex":  # the dual-arm branch: Table 3
+
+    include: "workflow/rules/agilex.smk"
+
+    rule all:
+        input:
+            config["data"]["root"],
+            f"{config['clips']['root']}/{PROFILE}",
+            LATENT_DECODER,
+            PIXEL_VIZ,
+            rules.render_table3.output.table3,
+        default_target: True
+
+else:
+
+    rule all:
+        input:
+            config["data"]["root"],
+            f"{config['clips']['root']}/{PROFILE}",
+            f"{RESULTS}/eval/expert_{config['eval']['scene']}/results.json",
+            LATENT_DECODER,
+            PIXEL_VIZ,
+            expand(f"{RESULTS}/eval/mowm_{{variant}}_{EVAL_SCENE}", variant=VARIANTS),
+            rules.render_report.output.table1,
+            rules.render_report.output.table2,
+        default_target: True

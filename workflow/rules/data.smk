@@ -3,7 +3,7 @@
 # Snakemake never deletes (and re-creates) a real dataset.
 
 
-if PROFILE != "paper":
+if PROFILE != "paper" and config["data"]["format"] == "calvin":
 
     rule generate_sim_data:
         input:
@@ -33,6 +33,7 @@ rule preprocess_clips:
             "mowm/data/clips.py",
             "mowm/data/preprocess.py",
             "mowm/data/calvin.py",
+            "mowm/data/agilex.py",
             "mowm/data/formats.py",
             "mowm/data/safe_npy.py",
         ],

@@ -1,0 +1,15 @@
+# The AgileX branch (paper 4.1's dual-arm platform) on the embedded dual-arm table:
+#   snakemake --cores 2 all --configfile workflow/params/agilex.yaml
+# With real AgileX (ACT-style HDF5) episodes, add an overlay that points data.root at their
+# folder (training/ and validation/ of *.hdf5; mowm.data.agilex) and no rule generates it.
+base:
+  profile: agilex
+data:
+  format: agilex
+  root: data/agilex_sim    # = agilex.root: `generate_agilex_data` makes it
+clips:
+  T: 3                     # 3 future frames a third of a second apart
+  interval: 10             # the action chunk: T * interval = 30 steps, one second at 30 Hz
+  stride: 4
+policy:                    # `state` reads CALVIN's scene_obs, which AgileX clips lack
+  variants: [none, pixel_only, latent_only, cross_attn, concat, adaptive]

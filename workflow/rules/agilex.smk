@@ -1,0 +1,85 @@
+# The AgileX branch (paper 4.1's dual-arm platform), included when data.format is agilex
+# (workflow/params/agilex.yaml: the embedded dual-arm table; point data.root at a folder of real
+# AgileX episodes instead and no rule makes it). The stages between (clips, encoders, world
+# models, features, policies) are the CALVIN branch's rules on the AgileX clips. Snakemake only:
+# dvc.yaml holds the CALVIN branch, so these rules list their params keys here.
+
+AGILEX_PARAMS = {
+    "generate_agilex_data": ["base.seed", "agilex"],
+    "eval_agilex": ["base.seed", "agilex", "policy.execute_steps", "clips.image_size"],
+    "render_table3": ["agilex", "policy.variants"],
+}
+AGILEX_CODE = sorted(glob("mowm/sim/agilex/*.py")) + ["mowm/data/agilex.py"]
+
+
+def agilex_values(rule):
+    return {k: _lookup(k) for k in AGILEX_PARAMS[rule]}
+
+
+def _lookup(key):
+    node = config
+    for part in key.split("."):
+        node = node[part]
+    return node
+
+
+if config["data"]["root"] == config["agilex"]["root"]:
+
+    rule generate_agilex_data:
+        input:
+            code=AGILEX_CODE,
+        output:
+            directory(config["data"]["root"]),
+        params:
+            params=PARAMS,
+            values=agilex_values("generate_agilex_data"),
+        log:
+            f"logs/generate_agilex_data/{PROFILE}.log",
+        benchmark:
+            f"benchmarks/generate_agilex_data/{PROFILE}.tsv"
+        conda:
+            "../envs/mowm.yaml"
+        threads: config["agilex"]["workers"]
+        shell:
+            "mowm generate-agilex-data --no-progress {params.params} > {log} 2>&1"
+
+
+rule eval_agilex:
+    input:
+        policy=f"{POLICY}/{{variant}}",
+        code=AGILEX_CODE + ["mowm/policy/planner.py"],
+    output:
+        directory(f"{RESULTS}/eval_agilex/mowm_{{variant}}"),
+    params:
+        params=PARAMS,
+        values=agilex_values("eval_agilex"),
+    log:
+        f"logs/eval_agilex/{PROFILE}_{{variant}}.log",
+    benchmark:
+        f"benchmarks/eval_agilex/{PROFILE}_{{variant}}.tsv"
+    conda:
+        "../envs/mowm.yaml"
+    threads: 1
+    shell:
+        "mowm eval-agilex --variant {wildcards.variant} --no-progress --out {output}"
+        " {params.params} > {log} 2>&1"
+
+
+rule render_table3:
+    input:
+        evals=expand(rules.eval_agilex.output[0], variant=VARIANTS),
+        policies=expand(f"{POLICY}/{{variant}}", variant=VARIANTS),
+        code=REPORT_CODE,
+    output:
+        table3=report(f"{REPORTS}/table3.md", category="Tables", labels={"table": "3"}),
+        summary=f"{REPORTS}/summary.json",
+    params:
+        params=PARAMS,
+        values=agilex_values("render_table3"),
+    log:
+        f"logs/render_table3/{PROFILE}.log",
+    conda:
+        "../envs/mowm.yaml"
+    threads: 1
+    shell:
+        "mowm render-report {params.params} > {log} 2>&1"
