@@ -12,7 +12,9 @@ from mowm.config import Params
 
 
 def instructions(params: Params) -> list[str]:
-    """Unique instructions: clip annotations (training, validation), then evaluation phrases."""
+    """Unique instructions: clip annotations (training, validation), then evaluation phrases
+    (CALVIN's, and with ``data.format: agilex`` the dual-arm table's task texts, which
+    ``eval-agilex`` gives)."""
     from mowm.data.clips import load_index
     from mowm.paths import SPLITS, clips_split
     from mowm.sim.language import EVAL_ANNOTATIONS
@@ -22,6 +24,10 @@ def instructions(params: Params) -> list[str]:
         _, meta = load_index(clips_split(params, split))
         out += meta["lang"]["ann"]
     out += list(EVAL_ANNOTATIONS.values())
+    if params.data.format == "agilex":
+        from mowm.sim.agilex.tasks import TASKS
+
+        out += [TASKS.get(t)().instruction for t in TASKS.names()]
     return list(dict.fromkeys(out))
 
 

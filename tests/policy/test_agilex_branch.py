@@ -51,3 +51,45 @@ def test_policies_train_on_joint_chunks(branch: tuple[Path, list[str]],
         assert json.dumps(cfg).count('"action_dim": 14') == 1 and '"chunk": 30' in json.dumps(cfg)
     assert main(["train-policy", "--variant", "state", *args, "--no-progress"]) == 1
     assert "reads scene_obs" in capsys.readouterr().err
+
+
+def test_eval_agilex_resumes_and_table3(branch: tuple[Path, list[str]],
+                                        capsys: pytest.CaptureFixture[str],
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    from mowm.config import load_params
+    from mowm.report.table3 import render_table3
+
+    tmp, args = branch
+    monkeypatch.chdir(tmp)  # results/ and reports/ are relative to the working directory
+    for variant in ("none", "concat"):  # trained by the test above, or here
+        if not (tmp / "policy" / "agilex_smoke" / variant / "metrics.json").is_file():
+            assert main(["train-policy", "--variant", variant, *args, "--no-progress"]) == 0
+    ev = tmp / "ev.yaml"
+    ev.write_text("agilex: {eval_seeds: [0, 1], eval_episodes: 1, ep_len: 8, image_size: 32, "
+                  "tasks: [push_together]}\npolicy: {variants: [none, concat]}\n")
+    eargs = [*args, "--params", str(ev)]
+    for v in ("none", "concat"):
+        assert main(["eval-agilex", "--variant", v, *eargs, "--no-progress"]) == 0
+    out = tmp / "results" / "agilex_smoke" / "eval_agilex" / "mowm_none"
+    s = json.loads((out / "results.json").read_text())
+    assert s["episodes"] == 2 and [x["seed"] for x in s["seeds"]] == [0, 1]
+    assert s["per_task"] == {"push_together": s["success"]} and s["machine"]["cpu"]
+    lines = (out / "results.jsonl").read_text().splitlines()
+    assert len(lines) == 3  # header + one episode per seed
+    # a rerun keeps the finished episodes; other settings are refused, the file untouched
+    assert main(["eval-agilex", "--variant", "none", *eargs, "--no-progress"]) == 0
+    assert (out / "results.jsonl").read_text().splitlines() == lines
+    ev.write_text(ev.read_text().replace("ep_len: 8", "ep_len: 9"))
+    assert main(["eval-agilex", "--variant", "none", *eargs, "--no-progress"]) == 1
+    assert "another model or settings" in capsys.readouterr().err
+    assert (out / "results.jsonl").read_text().splitlines() == lines
+    ev.write_text(ev.read_text().replace("ep_len: 9", "ep_len: 8"))
+    # Table 3: the policies' offline error beside these closed-loop results
+    params = load_params(ROOT / "params.yaml", ROOT / "workflow/params/smoke.yaml",
+                         tmp / "o.yaml", ev)
+    r = render_table3(params)
+    text = (tmp / "reports" / "agilex_smoke" / "table3.md").read_text()
+    assert [row["variant"] for row in r["rows"]] == ["none", "concat"]
+    assert "reports no numbers for its AgileX platform" in text and "| `concat` |" in text
+    summary = json.loads((tmp / "reports" / "agilex_smoke" / "summary.json").read_text())
+    assert summary["variants"]["none"]["seeds"] == [0, 1]
