@@ -31,6 +31,7 @@ stages:
       - mowm/data/clips.py
       - mowm/data/preprocess.py
       - mowm/data/calvin.py
+      - mowm/data/agilex.py
       - mowm/data/formats.py
       - mowm/data/safe_npy.py
     params:

@@ -41,7 +41,7 @@ agilex:                    # `mowm generate-agilex-data`: the embedded dual-arm 
                            # AgileX stand-in: two 6-joint arms + grippers, three cameras, 30 Hz)
   root: data/agilex_sim    # <root>/{training,validation}/episode_<n>.hdf5, AgileX's HDF5 layout
                            # (read it with data.format: agilex, data.root: <root>)
-  tasks: [fold_cloth, push_together]   # mowm.sim.agilex.tasks
+  tasks: [fold_cloth, push_together]   # mowm.agilex.tasks
   episodes_per_task: 20    # successful expert demonstrations per task (training split)
   val_episodes_per_task: 4
   max_tries: 5             # scenes drawn again after an expert failure, per episode

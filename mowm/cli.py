@@ -17,8 +17,8 @@ from mowm.registry import import_plugins
 
 COMMAND_MODULES = (
     "mowm.data.generate",
-    "mowm.sim.agilex.generate",
-    "mowm.sim.agilex.rollout",
+    "mowm.agilex.generate",
+    "mowm.agilex.rollout",
     "mowm.data.preprocess",
     "mowm.encoders.embed",
     "mowm.encoders.pretrain",

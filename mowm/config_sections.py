@@ -100,7 +100,7 @@ class AgilexConfig:
     eval_episodes: int = 4
     ep_len: int = 200
 
-    def __post_init__(self) -> None:  # task names: the schema's enum (= mowm.sim.agilex.TASKS)
+    def __post_init__(self) -> None:  # task names: the schema's enum (= mowm.agilex.TASKS)
         if not self.tasks or len(set(self.tasks)) != len(self.tasks):
             raise ParamsError(f"agilex.tasks: {list(self.tasks)} must be distinct and non-empty")
         if self.robot_visual not in ("box", "mesh"):

@@ -25,7 +25,7 @@ def instructions(params: Params) -> list[str]:
         out += meta["lang"]["ann"]
     out += list(EVAL_ANNOTATIONS.values())
     if params.data.format == "agilex":
-        from mowm.sim.agilex.tasks import TASKS
+        from mowm.agilex.tasks import TASKS
 
         out += [TASKS.get(t)().instruction for t in TASKS.names()]
     return list(dict.fromkeys(out))

@@ -32,11 +32,11 @@ def _read(path: Path, what: str) -> dict[str, Any]:
 
 def collect(params: Params) -> list[dict[str, Any]]:
     """One row per ``policy.variants`` entry (``state`` is not trained on AgileX clips)."""
+    from mowm.agilex.rollout import SUMMARY as EVAL_SUMMARY
+    from mowm.agilex.rollout import out_dir
     from mowm.paths import policy_dir
     from mowm.policy.fusion import FUSIONS
     from mowm.report.collect import LABELS, TABLE1_ORDER
-    from mowm.sim.agilex.rollout import SUMMARY as EVAL_SUMMARY
-    from mowm.sim.agilex.rollout import out_dir
 
     rows = []
     for v in sorted(params.policy.variants, key=lambda v: (TABLE1_ORDER + (v,)).index(v)):

@@ -9,7 +9,7 @@ AGILEX_PARAMS = {
     "eval_agilex": ["base.seed", "agilex", "policy.execute_steps", "clips.image_size"],
     "render_table3": ["agilex", "policy.variants"],
 }
-AGILEX_CODE = sorted(glob("mowm/sim/agilex/*.py")) + ["mowm/data/agilex.py"]
+AGILEX_CODE = sorted(glob("mowm/agilex/*.py")) + ["mowm/data/agilex.py"]
 
 
 def agilex_values(rule):

@@ -24,7 +24,7 @@ import pybullet
 import pybullet_data
 from pybullet_utils import bullet_client
 
-from mowm.sim.agilex.assets import xarm_urdf
+from mowm.agilex.assets import xarm_urdf
 
 ARM_JOINTS = (1, 2, 3, 4, 5, 6)
 GRIPPER_JOINTS = (8, 9, 10, 11, 12, 13)  # the drive joint and its five mimics (same target)

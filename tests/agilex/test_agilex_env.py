@@ -1,12 +1,12 @@
-"""Tests of the dual-arm table (mowm.sim.agilex.env, .kinematics, .assets)."""
+"""Tests of the dual-arm table (mowm.agilex.env, .kinematics, .assets)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from mowm.sim.agilex.assets import xarm_urdf
-from mowm.sim.agilex.env import (
+from mowm.agilex.assets import xarm_urdf
+from mowm.agilex.env import (
     BASES,
     CAMERAS,
     GRIPPER_CLOSED,
@@ -14,7 +14,7 @@ from mowm.sim.agilex.env import (
     DualArmConfig,
     DualArmEnv,
 )
-from mowm.sim.agilex.kinematics import ArmKinematics
+from mowm.agilex.kinematics import ArmKinematics
 
 
 @pytest.fixture(scope="module")

@@ -42,7 +42,7 @@ _ENV: Any = None
 def fingerprint(params: Params) -> dict[str, Any]:
     """What decides the episodes: the settings, the seed and the simulator's source."""
     fp = {"agilex": asdict(params.agilex), "seed": params.base.seed,
-          "code": sources_digest(["sim/agilex/*.py", "data/agilex.py"])}
+          "code": sources_digest(["agilex/*.py", "data/agilex.py"])}
     return json.loads(json.dumps(fp))  # as its JSON file reads back (tuples as lists)
 
 
@@ -58,16 +58,16 @@ def plan(cfg: AgilexConfig) -> list[tuple[str, int, str, int]]:
 
 def _init(cfg: AgilexConfig) -> None:
     global _ENV
-    from mowm.sim.agilex.env import DualArmConfig, DualArmEnv
+    from mowm.agilex.env import DualArmConfig, DualArmEnv
 
     _ENV = DualArmEnv(DualArmConfig(image_size=cfg.image_size, robot_visual=cfg.robot_visual,
                                     control_hz=cfg.control_hz))
 
 
 def _episode(args: tuple[Path, AgilexConfig, int, tuple[str, int, str, int]]) -> dict[str, Any]:
+    from mowm.agilex.expert import record_episode
+    from mowm.agilex.tasks import make_task
     from mowm.data.agilex import write_episode
-    from mowm.sim.agilex.expert import record_episode
-    from mowm.sim.agilex.tasks import make_task
 
     staging, cfg, seed, (split, number, task_name, i) = args
     path = staging / split / f"episode_{number}.hdf5"
@@ -83,7 +83,7 @@ def _episode(args: tuple[Path, AgilexConfig, int, tuple[str, int, str, int]]) ->
             return {"task": task_name, "split": split, "tries": k + 1,
                     "steps": len(ep["action"]), "reused": False}
     raise RuntimeError(f"generate-agilex-data: the expert failed {task_name} {cfg.max_tries} "
-                       f"times in a row ({split} episode {i}); see mowm.sim.agilex.tasks")
+                       f"times in a row ({split} episode {i}); see mowm.agilex.tasks")
 
 
 def generate(params: Params, root: str | os.PathLike[str] | None = None,

@@ -12,8 +12,8 @@ import numpy as np
 import pybullet
 from pybullet_utils import bullet_client
 
-from mowm.sim.agilex.assets import xarm_urdf
-from mowm.sim.agilex.env import ARM_JOINTS, EE_LINK, HOME, TCP_OFFSET
+from mowm.agilex.assets import xarm_urdf
+from mowm.agilex.env import ARM_JOINTS, EE_LINK, HOME, TCP_OFFSET
 
 DOWN = (np.pi, 0.0, 0.0)  # gripper pointing down (euler xyz)
 

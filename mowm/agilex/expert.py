@@ -1,6 +1,6 @@
 """The dual-arm table's scripted expert and the episode it records.
 
-:func:`expert_actions` turns a task's :class:`~mowm.sim.agilex.tasks.Segment` s into 14-d joint
+:func:`expert_actions` turns a task's :class:`~mowm.agilex.tasks.Segment` s into 14-d joint
 targets: per segment both arms' fingertips move on straight lines (at most :data:`MAX_STEP` per
 control step, at least the segment's ``steps``) and every waypoint is solved by the arm's
 inverse kinematics (:mod:`.kinematics`), seeded with the previous solution so the joints move
@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from mowm.sim.agilex.env import BASES, GRIPPER_CLOSED, JOINTS, DualArmEnv
-from mowm.sim.agilex.kinematics import ArmKinematics
-from mowm.sim.agilex.tasks import Segment, Task
+from mowm.agilex.env import BASES, GRIPPER_CLOSED, JOINTS, DualArmEnv
+from mowm.agilex.kinematics import ArmKinematics
+from mowm.agilex.tasks import Segment, Task
 
 MAX_STEP = 0.01  # m of fingertip travel per control step (0.3 m/s at 30 Hz)
 _KIN: list[ArmKinematics] = []

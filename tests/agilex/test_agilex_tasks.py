@@ -1,13 +1,13 @@
-"""Tests of the dual-arm tasks, their oracles and the scripted expert (mowm.sim.agilex)."""
+"""Tests of the dual-arm tasks, their oracles and the scripted expert (mowm.agilex)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from mowm.sim.agilex.env import GRIPPER_CLOSED, JOINTS, DualArmConfig, DualArmEnv
-from mowm.sim.agilex.expert import MAX_STEP, expert_actions, record_episode
-from mowm.sim.agilex.tasks import TASKS, make_task
+from mowm.agilex.env import GRIPPER_CLOSED, JOINTS, DualArmConfig, DualArmEnv
+from mowm.agilex.expert import MAX_STEP, expert_actions, record_episode
+from mowm.agilex.tasks import TASKS, make_task
 
 
 @pytest.fixture(scope="module")

@@ -79,11 +79,11 @@ def summarize(records: list[dict[str, Any]], tasks: tuple[str, ...],
 def evaluate(params: Params, variant: str, out: str | Path | None = None,
              progress: bool = True) -> dict[str, Any]:
     """Run (or resume) the evaluation of ``mowm_<variant>``; returns the summary."""
+    from mowm.agilex.env import DualArmConfig, DualArmEnv
+    from mowm.agilex.tasks import make_task
     from mowm.paths import policy_dir
     from mowm.policy.features import model_hash
     from mowm.policy.planner import MoWMPlanner
-    from mowm.sim.agilex.env import DualArmConfig, DualArmEnv
-    from mowm.sim.agilex.tasks import make_task
 
     cfg = params.agilex
     out = Path(out) if out is not None else out_dir(params, variant)

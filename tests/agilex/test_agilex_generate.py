@@ -1,4 +1,4 @@
-"""Tests of `mowm generate-agilex-data` (mowm.sim.agilex.generate): episodes the reader takes,
+"""Tests of `mowm generate-agilex-data` (mowm.agilex.generate): episodes the reader takes,
 resume from staging, nothing foreign overwritten."""
 
 from __future__ import annotations
@@ -8,11 +8,11 @@ from pathlib import Path
 import h5py
 import pytest
 
+from mowm.agilex.generate import generate, plan
 from mowm.cli import main
 from mowm.config import ROOT, load_params
 from mowm.data.agilex import open_split
 from mowm.data.safe_npy import DatasetError
-from mowm.sim.agilex.generate import generate, plan
 
 
 def _params(tmp_path: Path, **agilex):

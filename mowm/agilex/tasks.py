@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from mowm.agilex.env import DualArmEnv
 from mowm.registry import Registry
-from mowm.sim.agilex.env import DualArmEnv
 
 FOLD_TOLERANCE = 0.045  # m, far corner to near corner in the table plane
 TOGETHER_DISTANCE = 0.075  # m between the block centres
