@@ -24,6 +24,7 @@ import torch
 
 from mowm.bench.core import Figure, benchmark, measure_rate
 from mowm.config import Params
+from mowm.data.formats import CALVIN_LAYOUT, FrameLayout
 
 TEXT_DIM = 384
 
@@ -50,6 +51,14 @@ def _models(params: Params) -> dict[str, Any]:
                      "denoising")
 def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
     """All figures of ``mowm bench policy``."""
+    return planner_figures(args, params)[0]
+
+
+def planner_figures(args: argparse.Namespace, params: Params,
+                    layout: FrameLayout = CALVIN_LAYOUT) -> tuple[list[Figure], dict[str, float]]:
+    """The figures of one planning call per variant for clips of ``layout`` (CALVIN's 7-d
+    actions, or AgileX's 14 joints: :mod:`mowm.bench.agilex`), and each variant's ms per
+    chunk."""
     from mowm.bench.peak import bf16_ceiling, count_flops
     from mowm.encoders.vjepa import encode_frames
     from mowm.policy import Policy
@@ -96,14 +105,21 @@ def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
             figs.append(Figure("world models", f"{names[s]} per chunk", part_ms[s], "ms",
                                1e3 / max(r.rates), 1e3 / min(r.rates), repeats))
         step_ms: dict[str, float] = {}
+        chunk_of: dict[str, float] = {}
+        a_dim, s_dim, sc_dim = layout.action_dim, layout.robot_obs, max(layout.scene_obs, 1)
+        from mowm.policy.fusion import FUSIONS
+
         for variant in cfg.variants:
+            if FUSIONS.get(variant).needs_scene and not layout.scene_obs:
+                continue  # `state` reads a scene state these clips lack
             pol = Policy(cfg, variant, c_low=feats["phi_pixel"].shape[-1],
                          c_latent=feats["phi_latent"].shape[-1], d_text=TEXT_DIM,
                          n_tokens=m["n_s"], image_size=c.image_size, T=c.T,
-                         chunk=c.chunk_len).eval()
-            pol.fit_statistics(torch.randn(64, 7), torch.randn(64, 15), torch.randn(64, 24))
+                         chunk=c.chunk_len, action_dim=a_dim, state_dim=s_dim).eval()
+            pol.fit_statistics(torch.randn(64, a_dim), torch.randn(64, s_dim),
+                               torch.randn(64, sc_dim))
             batch = {**feats, "frame": frame, "text_pooled": torch.randn(1, TEXT_DIM),
-                     "robot_obs": torch.randn(1, 15), "scene_obs": torch.randn(1, 24)}
+                     "robot_obs": torch.randn(1, s_dim), "scene_obs": torch.randn(1, sc_dim)}
             inputs = {k: batch[k] for k in pol.fusion.needs()}
             with precision(pol_kind):
                 cond = pol.condition(batch)
@@ -117,6 +133,7 @@ def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
                      + count_flops(fuse) + count_flops(denoise))
             achieved = flops / (chunk_ms / 1e3) / 1e9
             step_ms[variant] = chunk_ms / cfg.execute_steps
+            chunk_of[variant] = chunk_ms
             figs += [Figure(variant, "world models (the streams it reads)", wm_ms, "ms"),
                      Figure(variant, "fusion", 1e3 / r_f.median, "ms"),
                      Figure(variant, f"denoising ({cfg.diffusion_steps_sample} "
@@ -132,7 +149,7 @@ def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
         for variant, ms in step_ms.items():
             figs.append(Figure("relative", f"{variant} step / pixel_only step",
                                ms / step_ms["pixel_only"], "x"))
-    return figs
+    return figs, chunk_of
 
 
-__all__ = ["measure"]
+__all__ = ["measure", "planner_figures"]
