@@ -6,7 +6,9 @@ Per variant: the offline action error on the held-out episodes (``val/action_mse
 what a user with real AgileX data can measure, and the closed-loop success on the dual-arm
 table from ``mowm eval-agilex`` (mean over its seeds with their std, and per task). The paper
 reports no AgileX numbers (its section 4 shows the real robot's roll-outs as pictures), so the
-table has no paper rows; it says so. Written into ``reports/<profile>/`` (``table3.md`` and
+table has no paper rows; it says so. On a user's own episodes (``data.root`` other than
+``agilex.root``) there is no simulator of their task, so the table has the offline error only.
+Written into ``reports/<profile>/`` (``table3.md`` and
 ``summary.json``) through a temporary file each, after every input was read.
 """
 
@@ -30,6 +32,11 @@ def _read(path: Path, what: str) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
+def closed_loop(params: Params) -> bool:
+    """Whether the data are the embedded dual-arm table's, whose tasks ``eval-agilex`` runs."""
+    return params.data.root == params.agilex.root
+
+
 def collect(params: Params) -> list[dict[str, Any]]:
     """One row per ``policy.variants`` entry (``state`` is not trained on AgileX clips)."""
     from mowm.agilex.rollout import SUMMARY as EVAL_SUMMARY
@@ -43,13 +50,15 @@ def collect(params: Params) -> list[dict[str, Any]]:
         if FUSIONS.get(v).needs_scene:
             continue
         m = _read(policy_dir(params, v) / "metrics.json", f"`mowm train-policy --variant {v}`")
-        e = _read(out_dir(params, v) / EVAL_SUMMARY, f"`mowm eval-agilex --variant {v}`")
-        rows.append({"variant": v, "description": LABELS.get(v, v),
-                     "action_mse": m["action_mse"], "action_mse_first": m["action_mse_first"],
-                     "steps": m["step"], "success": e["success"],
-                     "success_std": e["success_seed_std"], "per_task": e["per_task"],
-                     "seeds": [s["seed"] for s in e["seeds"]], "episodes": e["episodes"],
-                     "machine": e.get("machine")})
+        row = {"variant": v, "description": LABELS.get(v, v), "action_mse": m["action_mse"],
+               "action_mse_first": m["action_mse_first"], "steps": m["step"], "success": None,
+               "success_std": None, "per_task": {}, "seeds": [], "episodes": 0, "machine": None}
+        if closed_loop(params):
+            e = _read(out_dir(params, v) / EVAL_SUMMARY, f"`mowm eval-agilex --variant {v}`")
+            row.update(success=e["success"], success_std=e["success_seed_std"],
+                       per_task=e["per_task"], seeds=[s["seed"] for s in e["seeds"]],
+                       episodes=e["episodes"], machine=e.get("machine"))
+        rows.append(row)
     return rows
 
 
@@ -61,7 +70,8 @@ def render_table3(params: Params, out: Path | None = None) -> dict[str, Any]:
 
     out = out if out is not None else report_dir(params)
     rows = collect(params)
-    ctx = {"params": params, "rows": rows, "tasks": list(params.agilex.tasks),
+    ctx = {"params": params, "rows": rows, "closed_loop": closed_loop(params),
+           "tasks": list(params.agilex.tasks) if closed_loop(params) else [],
            "commit": git_commit(ignore=(out,)),
            "machines": sorted({json.dumps(r["machine"]) for r in rows if r["machine"]})}
     text = environment().get_template(f"{PAGE}.j2").render(**ctx)

@@ -84,7 +84,14 @@ def test_eval_agilex_resumes_and_table3(branch: tuple[Path, list[str]],
     assert "another model or settings" in capsys.readouterr().err
     assert (out / "results.jsonl").read_text().splitlines() == lines
     ev.write_text(ev.read_text().replace("ep_len: 9", "ep_len: 8"))
-    # Table 3: the policies' offline error beside these closed-loop results
+    # a user's own episodes (data.root is not agilex.root): Table 3 has the offline error only
+    params = load_params(ROOT / "params.yaml", ROOT / "workflow/params/smoke.yaml",
+                         tmp / "o.yaml", ev)
+    render_table3(params)
+    text = (tmp / "reports" / "agilex_smoke" / "table3.md").read_text()
+    assert "no simulator has their task" in text and "| `none` |" in text
+    # the embedded table's data: the offline error beside these closed-loop results
+    ev.write_text(ev.read_text().replace("agilex: {", f"agilex: {{root: {tmp / 'agx'}, "))
     params = load_params(ROOT / "params.yaml", ROOT / "workflow/params/smoke.yaml",
                          tmp / "o.yaml", ev)
     r = render_table3(params)

@@ -32,3 +32,4 @@ def test_real_episodes_are_never_generated(tmp_path: Path) -> None:
     overlay.write_text(f"data: {{root: {episodes}}}\n")
     jobs = _jobs("--configfile", AGILEX, str(overlay))
     assert "generate_agilex_data" not in jobs and jobs["preprocess_clips"] == 1
+    assert "eval_agilex" not in jobs and jobs["render_table3"] == 1  # offline error only

@@ -67,7 +67,12 @@ rule eval_agilex:
 
 rule render_table3:
     input:
-        evals=expand(rules.eval_agilex.output[0], variant=VARIANTS),
+        # closed-loop success only on the embedded table: a user's own task has no simulator
+        evals=(
+            expand(rules.eval_agilex.output[0], variant=VARIANTS)
+            if config["data"]["root"] == config["agilex"]["root"]
+            else []
+        ),
         policies=expand(f"{POLICY}/{{variant}}", variant=VARIANTS),
         code=REPORT_CODE,
     output:
