@@ -62,7 +62,7 @@ def run_episode(env: Any, planner: Any, task: Any, rng: np.random.Generator,
     return {"success": bool(task.success(env)), "steps": ep_len}
 
 
-def summarize(records: list[dict[str, Any]], tasks: tuple[str, ...],
+def success_summary(records: list[dict[str, Any]], tasks: tuple[str, ...],
               seeds: tuple[int, ...]) -> dict[str, Any]:
     """Success per task, per seed, and the mean over seeds with its std (ddof 1)."""
     def rate(rs: list[dict[str, Any]]) -> float | None:
@@ -76,7 +76,7 @@ def summarize(records: list[dict[str, Any]], tasks: tuple[str, ...],
             "success_seed_std": statistics.stdev(done) if len(done) > 1 else 0.0}
 
 
-def evaluate(params: Params, variant: str, out: str | Path | None = None,
+def evaluate_agilex(params: Params, variant: str, out: str | Path | None = None,
              progress: bool = True) -> dict[str, Any]:
     """Run (or resume) the evaluation of ``mowm_<variant>``; returns the summary."""
     from mowm.agilex.env import DualArmConfig, DualArmEnv
@@ -133,7 +133,7 @@ def evaluate(params: Params, variant: str, out: str | Path | None = None,
     from mowm.provenance import machine
 
     summary = {"policy": header["policy"], "model": header["model"], **header["settings"],
-               **summarize(records, cfg.tasks, cfg.eval_seeds),
+               **success_summary(records, cfg.tasks, cfg.eval_seeds),
                "seconds": round(time.time() - t0, 1), "machine": machine()}
     tmp = out / f".{SUMMARY}.tmp"
     tmp.write_text(json.dumps(summary, indent=1) + "\n")
@@ -157,7 +157,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace, params: Params) -> int:
     """CLI entry: evaluate, print the success rates; 0 on success."""
-    s = evaluate(params, args.variant, args.out, progress=not args.no_progress)
+    s = evaluate_agilex(params, args.variant, args.out, progress=not args.no_progress)
     tasks = ", ".join(f"{t} {v:.2f}" for t, v in s["per_task"].items() if v is not None)
     print(f"eval-agilex {args.variant}: success {s['success']:.3f} +- "
           f"{s['success_seed_std']:.3f} over seeds {s['seeds'] and [x['seed'] for x in s['seeds']]}"
@@ -165,4 +165,4 @@ def run(args: argparse.Namespace, params: Params) -> int:
     return 0
 
 
-__all__ = ["evaluate", "out_dir", "register", "run", "run_episode", "summarize"]
+__all__ = ["evaluate_agilex", "out_dir", "register", "run", "run_episode", "success_summary"]
