@@ -26,7 +26,7 @@ from typing import Any, Self
 
 import numpy as np
 
-from mowm.data.formats import DATASETS
+from mowm.data.formats import CALVIN_LAYOUT, DATASETS
 from mowm.data.safe_npy import DatasetError, load_npy, load_pickled_dict
 from mowm.io import atomic_dir
 
@@ -155,6 +155,8 @@ def _check_lang(lang: Any, path: Path, eps: np.ndarray | None = None) -> None:
 # -------------------------------------------------------------------- reading
 class CalvinSplit:
     """Read access to one split directory (e.g. ``<root>/training``)."""
+
+    layout = CALVIN_LAYOUT  # robot_obs 15, scene_obs 24, 7-d rel_actions, the absolute target
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)

@@ -22,7 +22,8 @@ On disk, per split, ``<clips.root>/<profile>/<split>/``:
   frame; for AgileX the previous ``/action``, qpos at the first frame), ``frame_scene``
   (the row's entry of meta ``scenes``, the split's ``scene_info`` names; -1 outside them); per clip
   ``clip_frame_ids`` / ``clip_frame_rows`` ``[N, T+1]``, ``action_slice`` ``[N, 2]`` (source
-  frame ids, stop exclusive), ``actions`` ``[N, chunk, 7]``, ``lang_index``, ``episode``,
+  frame ids, stop exclusive), ``actions`` ``[N, chunk, A]`` (A = 7 for CALVIN, 14 for AgileX),
+  ``lang_index``, ``episode``,
   ``in_window``;
 * ``meta.json``: source path, params, counts, the annotations' text and task names, and the
   format's :class:`~mowm.data.formats.FrameLayout` (``layout``: the vector widths; CALVIN's
@@ -137,7 +138,7 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
     rows = np.searchsorted(frame_ids, plan.frame_ids)
     out.mkdir(parents=True, exist_ok=True)
     size = cfg.image_size
-    lay = getattr(split, "layout", CALVIN_LAYOUT)  # what the format's frames hold
+    lay = split.layout  # what the format's frames hold (mowm.data.formats.FrameLayout)
     store = np.lib.format.open_memmap(out / FRAMES_FILE, mode="w+", dtype=np.uint8,
                                       shape=(len(frame_ids), size, size, 3))
     robot_obs = np.zeros((len(frame_ids), lay.robot_obs), np.float32)
@@ -322,5 +323,4 @@ class ClipDataset(LazyFrames, Dataset):
 
 
 __all__ = ["ClipDataset", "ClipPlan", "LazyFrames", "build_split", "clips_dir", "clips_layout",
-           "load_index",
-           "plan_clips", "preprocess", "resize_image", "save_npz"]
+           "load_index", "plan_clips", "preprocess", "resize_image", "save_npz"]
