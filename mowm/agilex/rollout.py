@@ -11,7 +11,8 @@ executed chunk (and after the scene came to rest at the end); an episode succeed
 time it says so.
 
 ``<out>/results.jsonl`` gets one line per episode as it finishes (a killed run resumes: the
-episodes already there are kept when the header, model and settings equal the current run's);
+episodes already there are kept when the header, model and settings equal the current run's; a
+second evaluation of the same folder fails at once, naming the pid that holds its lock);
 ``<out>/results.json`` has the success rate per task and per seed and over all (the mean over
 seeds and its std). The default ``<out>`` is ``results/<profile>/eval_agilex/mowm_<variant>``.
 """
@@ -30,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from mowm.config import Params
+from mowm.io import hold_lock
 from mowm.paths import POLICY_PREFIX, results_root
 
 EVAL_TAG = 2  # the rng tag of evaluation scenes (generation: 0 training, 1 validation)
@@ -77,13 +79,11 @@ def success_summary(records: list[dict[str, Any]], tasks: tuple[str, ...],
 
 
 def evaluate_agilex(params: Params, variant: str, out: str | Path | None = None,
-             progress: bool = True) -> dict[str, Any]:
-    """Run (or resume) the evaluation of ``mowm_<variant>``; returns the summary."""
-    from mowm.agilex.env import DualArmConfig, DualArmEnv
-    from mowm.agilex.tasks import make_task
+                    progress: bool = True) -> dict[str, Any]:
+    """Run (or resume) the evaluation of ``mowm_<variant>``, holding the folder's lock;
+    returns the summary."""
     from mowm.paths import policy_dir
     from mowm.policy.features import model_hash
-    from mowm.policy.planner import MoWMPlanner
 
     cfg = params.agilex
     out = Path(out) if out is not None else out_dir(params, variant)
@@ -94,6 +94,20 @@ def evaluate_agilex(params: Params, variant: str, out: str | Path | None = None,
                            "execute": params.policy.execute_steps,
                            "image_size": cfg.image_size}}
     path = out / RESULTS
+    out.mkdir(parents=True, exist_ok=True)
+    lock = hold_lock(out / f".{RESULTS}.lock", f"{path}: another evaluation is writing it")
+    try:
+        return _evaluate(params, variant, cfg, out, path, header, progress)
+    finally:
+        lock.close()
+
+
+def _evaluate(params: Params, variant: str, cfg: Any, out: Path, path: Path,
+              header: dict[str, Any], progress: bool) -> dict[str, Any]:
+    from mowm.agilex.env import DualArmConfig, DualArmEnv
+    from mowm.agilex.tasks import make_task
+    from mowm.policy.planner import MoWMPlanner
+
     records: list[dict[str, Any]] = []
     if path.is_file():
         lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
@@ -102,7 +116,6 @@ def evaluate_agilex(params: Params, variant: str, out: str | Path | None = None,
                              "(nothing is overwritten)")
         records = lines[1:]
     else:
-        out.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(header) + "\n")
     have = {(r["seed"], r["task"], r["episode"]) for r in records}
     env = DualArmEnv(DualArmConfig(image_size=cfg.image_size, robot_visual=cfg.robot_visual,

@@ -84,6 +84,16 @@ def test_eval_agilex_resumes_and_table3(branch: tuple[Path, list[str]],
     assert "another model or settings" in capsys.readouterr().err
     assert (out / "results.jsonl").read_text().splitlines() == lines
     ev.write_text(ev.read_text().replace("ep_len: 9", "ep_len: 8"))
+    # two evaluations of one folder never interleave their episodes: the second fails at once
+    from mowm.io import hold_lock
+
+    lock = hold_lock(out / ".results.jsonl.lock", "a test holding the evaluation")
+    try:
+        assert main(["eval-agilex", "--variant", "none", *eargs, "--no-progress"]) == 1
+        assert "another evaluation is writing it" in capsys.readouterr().err
+    finally:
+        lock.close()
+    assert (out / "results.jsonl").read_text().splitlines() == lines
     # a user's own episodes (data.root is not agilex.root): Table 3 has the offline error only
     params = load_params(ROOT / "params.yaml", ROOT / "workflow/params/smoke.yaml",
                          tmp / "o.yaml", ev)
