@@ -46,7 +46,7 @@ agilex:                    # `mowm generate-agilex-data`: the embedded dual-arm 
   val_episodes_per_task: 4
   max_tries: 5             # scenes drawn again after an expert failure, per episode
   image_size: 64           # each camera's images are image_size x image_size
-  robot_visual: box        # box | mesh (the arms' meshes cost ~25x the render time)
+  robot_visual: box        # box | mesh (meshes: 30x the render time, agilex_probes.py)
   control_hz: 30           # the paper's AgileX rate; 240 Hz physics
   workers: 2
   eval_seeds: [0, 1, 2]    # `mowm eval-agilex`: per seed its own scenes and sampler noise

@@ -1,7 +1,8 @@
 """The dual-arm table's robot asset: pybullet_data's xArm6 with its gripper (6 joints and a
 parallel gripper per arm, the AgileX Piper's joint count), its visual meshes swappable for
-boxes as the play table's Panda (:func:`mowm.sim.assets.panda_urdf`): the meshes cost ~100 ms a
-64 px TinyRenderer frame for two arms, the boxes a few ms (``mowm bench agilex``).
+boxes as the play table's Panda (:func:`mowm.sim.assets.panda_urdf`): the meshes cost 32.6 ms a
+64 px TinyRenderer frame for two arms, the boxes 1.1 ms (idle machine;
+``python experiments/agilex_probes.py render``).
 """
 
 from __future__ import annotations

@@ -80,7 +80,8 @@ class FoldCloth(Task):
             useNeoHookean=0, useBendingSprings=0, useMassSpring=1, springElasticStiffness=40,
             springDampingStiffness=0.1, springDampingAllDirections=1, useSelfCollision=0,
             frictionCoeff=2.0, useFaceContact=1)  # lighter or smoother: the lifted corner
-        # drags the whole cloth along (0.04 kg, friction 0.8: the near corners slid 9 cm)
+        # drags the whole cloth along (0.04 kg, friction 0.8: the near corner slid 9.0 cm,
+        # experiments/agilex_probes.py fold)
         env.pb.changeVisualShape(env.cloth, -1, rgbaColor=(0.9, 0.5, 0.15, 1.0))
         env.pb.changeDynamics(env.table, -1, lateralFriction=1.0)
         _settle(env, 10)
