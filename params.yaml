@@ -89,6 +89,8 @@ clips:                     # `mowm preprocess`: clips with aligned temporal samp
   stride: 8                # control steps between clip starts inside an annotated window
   image_size: 64           # frames are resized to image_size x image_size if they differ
   chunk: null              # action chunk length; null = T * interval (the same physical time)
+  episode_end: drop        # a clip running past its episode's end: drop | hold (last frame and
+                           # absolute target repeat; AgileX demos keep their last second)
 
 tracking:                  # MLflow (browse with `mlflow ui --backend-store-uri sqlite:///mlflow.db`)
   uri: null                # null: $MLFLOW_TRACKING_URI, else sqlite:///<project>/mlflow.db

@@ -184,6 +184,11 @@ class ClipsConfig:
     A clip is a current frame ``k``, ``T`` future frames ``k + i * interval`` (i = 1..T) and the
     action chunk of the same physical time at the control rate: ``rel_actions`` of frames
     ``k .. k + chunk - 1`` with ``chunk`` <= ``T * interval`` (default: equal).
+    ``episode_end``: what a clip whose span runs past its episode's last frame becomes:
+    ``drop`` (CALVIN's long play episodes lose little) or ``hold`` (the last frame and the
+    last absolute target repeat, the robot at rest after the episode: short demonstrations
+    keep their final phase, e.g. a gripper opening in the last second; absolute-target
+    formats only).
     """
 
     root: str = "data/clips"
@@ -192,8 +197,11 @@ class ClipsConfig:
     stride: int = 8
     image_size: int = 64
     chunk: int | None = None
+    episode_end: str = "drop"
 
     def __post_init__(self) -> None:
+        if self.episode_end not in ("drop", "hold"):
+            raise ParamsError(f"clips.episode_end: drop or hold, got {self.episode_end!r}")
         for name in ("T", "interval", "stride", "image_size"):
             if getattr(self, name) < 1:
                 raise ParamsError(f"clips.{name}: must be >= 1, got {getattr(self, name)}")

@@ -10,8 +10,10 @@ CALVIN-format split a clip starts at each ``k = s, s + stride, ... <= e`` and ho
 * ``robot_obs`` of frame ``k`` and the annotation index into the split's ``lang``.
 
 A clip needs frames up to ``k + T * interval`` of its own episode; clips that run past the
-episode end are dropped (counted in the metadata). A clip may run past its window's end, since
-the window start is what CALVIN labels; ``in_window`` in the index says whether it stays inside.
+episode end are dropped (counted in the metadata), or with ``clips.episode_end: hold`` kept
+with the episode's last frame and last (absolute) action repeated past its end (counted too).
+A clip may run past its window's end, since the window start is what CALVIN labels;
+``in_window`` in the index says whether it stays inside.
 
 On disk, per split, ``<clips.root>/<profile>/<split>/``:
 
@@ -49,6 +51,7 @@ from torch.utils.data import Dataset
 from tqdm import tqdm
 
 from mowm.config import ClipsConfig, Params
+from mowm.config_sections import ParamsError
 from mowm.data.calvin import SPLITS, CalvinSplit, DatasetError, atomic_dir
 from mowm.data.formats import CALVIN_LAYOUT, FrameLayout, open_dataset_split
 
@@ -65,22 +68,29 @@ class ClipPlan:
 
     frame_ids: np.ndarray  # [N, T+1] current + future frames
     action_start: np.ndarray  # [N] first frame of the action chunk (= current frame k)
+    action_ids: np.ndarray  # [N, chunk] source frame of every action (held at the episode end)
     lang_index: np.ndarray  # [N]
     episode: np.ndarray  # [N] row of ep_start_end_ids
     in_window: np.ndarray  # [N] bool: the last future frame is inside the window
     windows: int
     dropped: int  # clip starts whose span runs past the episode end
+    held: int = 0  # clips kept past the episode end, its last frame and action repeated
 
 
 def plan_clips(split: CalvinSplit, cfg: ClipsConfig) -> ClipPlan:
     """Aligned sampling: frame ids ``k + i * interval`` (i = 0..T), actions from ``k``."""
+    hold = cfg.episode_end == "hold"
+    if hold and not split.layout.absolute_actions:
+        raise ParamsError(f"clips.episode_end: hold repeats the last action past an episode's "
+                          f"end, which holds the robot still only for absolute targets; "
+                          f"{split.path}'s '{split.layout.action_key}' are relative: use drop")
     eps = split.ep_start_end_ids
     order = np.argsort(eps[:, 0], kind="stable")
     starts = eps[order, 0]
     windows = np.asarray(split.lang["info"]["indx"], dtype=np.int64).reshape(-1, 2)
     offsets = np.arange(cfg.T + 1, dtype=np.int64) * cfg.interval
-    rows: list[tuple[int, int, int, bool]] = []
-    dropped = 0
+    rows: list[tuple[int, int, int, int]] = []
+    dropped = held = 0
     for j, (s, e) in enumerate(windows):
         pos = int(np.searchsorted(starts, s, side="right")) - 1
         if pos < 0 or e > eps[order[pos], 1]:
@@ -90,14 +100,18 @@ def plan_clips(split: CalvinSplit, cfg: ClipsConfig) -> ClipPlan:
         ep_end = int(eps[ep, 1])
         for k in range(int(s), int(e) + 1, cfg.stride):
             if k + cfg.span > ep_end:
-                dropped += 1
-                continue
-            rows.append((k, j, ep, k + cfg.span <= e))
-    arr = np.array([r[:3] for r in rows], dtype=np.int64).reshape(-1, 3)
-    return ClipPlan(frame_ids=arr[:, :1] + offsets[None, :], action_start=arr[:, 0].copy(),
+                if not hold:
+                    dropped += 1
+                    continue
+                held += 1
+            rows.append((k, j, ep, ep_end))
+    arr = np.array(rows, dtype=np.int64).reshape(-1, 4)
+    k, last = arr[:, :1], arr[:, 3:]
+    return ClipPlan(frame_ids=np.minimum(k + offsets[None, :], last), action_start=k[:, 0].copy(),
+                    action_ids=np.minimum(k + np.arange(cfg.chunk_len)[None, :], last),
                     lang_index=arr[:, 1].copy(), episode=arr[:, 2].copy(),
-                    in_window=np.array([r[3] for r in rows], dtype=bool),
-                    windows=len(windows), dropped=dropped)
+                    in_window=(k[:, 0] + cfg.span <= windows[arr[:, 1], 1]),
+                    windows=len(windows), dropped=dropped, held=held)
 
 
 def resize_image(img: np.ndarray, size: int) -> np.ndarray:
@@ -134,7 +148,7 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
         raise DatasetError(split.path, f"no clip fits: every annotated window's clips need "
                                        f"{cfg.span} frames (T*interval) before the episode end")
     frame_ids = np.unique(plan.frame_ids)
-    action_ids = np.unique(plan.action_start[:, None] + np.arange(chunk)[None, :])
+    action_ids = np.unique(plan.action_ids)
     rows = np.searchsorted(frame_ids, plan.frame_ids)
     out.mkdir(parents=True, exist_ok=True)
     size = cfg.image_size
@@ -188,7 +202,7 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
     target_obs = robot_obs[:, :lay.target_dim].copy()
     for row in np.flatnonzero(~first):
         target_obs[row] = prev_actions[int(frame_ids[row]) - 1]
-    act_rows = np.searchsorted(action_ids, plan.action_start)[:, None] + np.arange(chunk)
+    act_rows = np.searchsorted(action_ids, plan.action_ids)
     save_npz(out / INDEX_FILE, {
         "frame_ids": frame_ids, "robot_obs": robot_obs, "scene_obs": scene_obs,
         "target_obs": target_obs, "frame_scene": frame_scene,
@@ -205,7 +219,8 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
         "image_shape": [size, size, 3], "source_image_shape": source_shape,
         "counts": {"windows": plan.windows, "windows_with_clips": len(np.unique(plan.lang_index)),
                    "clips": n, "clips_in_window": int(plan.in_window.sum()),
-                   "dropped_past_episode_end": plan.dropped, "frames": len(frame_ids),
+                   "dropped_past_episode_end": plan.dropped,
+                   "held_past_episode_end": plan.held, "frames": len(frame_ids),
                    "action_frames": len(action_ids)},
         "lang": {"ann": [str(x) for x in lang["ann"]], "task": [str(x) for x in lang["task"]]},
         "scenes": scene_names,

@@ -39,7 +39,9 @@ class FrameLayout:
     vector (0: the format has none); ``action_key`` / ``action_dim``: the frame key and width of
     the policy's action label; ``target_key`` / ``target_dim``: the frame key of the commanded
     absolute target and how many of its leading values ``target_obs`` keeps (the previous
-    frame's target; ``robot_obs[:target_dim]`` at an episode's first frame).
+    frame's target; ``robot_obs[:target_dim]`` at an episode's first frame);
+    ``absolute_actions``: whether the action label is an absolute target (repeating the last
+    one holds the robot still: ``clips.episode_end: hold`` needs it).
     """
 
     robot_obs: int
@@ -48,6 +50,7 @@ class FrameLayout:
     action_dim: int
     target_key: str
     target_dim: int
+    absolute_actions: bool = False
 
 
 CALVIN_LAYOUT = FrameLayout(robot_obs=15, scene_obs=24, action_key="rel_actions", action_dim=7,

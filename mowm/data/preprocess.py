@@ -32,7 +32,8 @@ def run(args: argparse.Namespace, params: Params) -> int:
     for split, n in summary["splits"].items():
         print(f"preprocess: {split}: {n['clips']} clips ({n['clips_in_window']} inside their "
               f"window) from {n['windows_with_clips']}/{n['windows']} windows, {n['frames']} "
-              f"frames stored, {n['dropped_past_episode_end']} dropped past the episode end")
+              f"frames stored, {n['dropped_past_episode_end']} dropped and "
+              f"{n.get('held_past_episode_end', 0)} held past the episode end")
     print(f"preprocess: wrote {clips_dir(params, args.out)} (T={c.T}, interval={c.interval}, "
           f"chunk={c.chunk_len}, stride={c.stride}, {c.image_size}px) from {summary['source']}")
     return 0

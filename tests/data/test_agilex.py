@@ -165,6 +165,40 @@ def test_clips_have_14d_joint_chunks(dataset: Path, tmp_path: Path) -> None:
     assert ds.tasks == [TEXT, TEXT]
 
 
+def test_held_clips_keep_the_episode_end(dataset: Path, tmp_path: Path) -> None:
+    """episode_end: hold starts clips up to the last frame; past it the last frame and the
+    last joint target repeat (the robot at rest), never the next episode's."""
+    cfg = ClipsConfig(T=3, interval=10, stride=4, image_size=8, episode_end="hold")
+    meta = build_split(open_split(dataset, "training"), cfg, tmp_path / "training",
+                       source=str(dataset), progress=False)
+    index, _ = load_index(tmp_path / "training")
+    starts = index["action_slice"][:, 0].tolist()
+    assert starts == [*range(0, 40, 4), *range(40, 75, 4)]
+    assert meta["counts"]["held_past_episode_end"] == len(starts) - 5
+    assert meta["counts"]["dropped_past_episode_end"] == 0
+    k = starts.index(36)  # episode 0 ends at frame 39
+    assert index["clip_frame_ids"][k].tolist() == [36, 39, 39, 39]
+    np.testing.assert_allclose(index["actions"][k, :, 0], [36.5, 37.5, 38.5] + [39.5] * 27)
+    k = starts.index(72)  # episode 1: frames 40..74
+    assert index["clip_frame_ids"][k].tolist() == [72, 74, 74, 74]
+    np.testing.assert_allclose(index["actions"][k, -1, 0], 100 + 34 + 0.5)
+
+
+def test_hold_refuses_relative_actions(tmp_path: Path) -> None:
+    from mowm.config_sections import ParamsError
+    from mowm.data.calvin import CalvinSplit
+    from mowm.data.clips import plan_clips
+
+    class Relative:  # a CALVIN split's layout: relative actions cannot be held
+        layout = CalvinSplit.layout
+        path = tmp_path / "training"
+
+    with pytest.raises(ParamsError, match="clips.episode_end: hold.*relative"):
+        plan_clips(Relative(), ClipsConfig(episode_end="hold"))  # type: ignore[arg-type]
+    with pytest.raises(ParamsError, match="clips.episode_end"):
+        ClipsConfig(episode_end="pad")
+
+
 def test_cli_preprocess_agilex(dataset: Path, tmp_path: Path,
                                capsys: pytest.CaptureFixture[str]) -> None:
     from mowm.config import ROOT

@@ -11,5 +11,8 @@ clips:
   T: 3                     # 3 future frames a third of a second apart
   interval: 10             # the action chunk: T * interval = 30 steps, one second at 30 Hz
   stride: 4
+  episode_end: hold        # the last 30 steps (the release, the push's end) start clips too:
+                           # dropped, the policies never opened the gripper after a fold
+                           # (experiments/agilex_closed_loop.py)
 policy:                    # `state` reads CALVIN's scene_obs, which AgileX clips lack
   variants: [none, pixel_only, latent_only, cross_attn, concat, adaptive]

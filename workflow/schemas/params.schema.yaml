@@ -99,6 +99,7 @@ properties:
       stride: {type: integer, minimum: 1}
       image_size: {type: integer, minimum: 16, maximum: 512}
       chunk: {type: [integer, "null"], minimum: 1}
+      episode_end: {type: string, enum: [drop, hold]}
   tracking:
     type: object
     additionalProperties: false
