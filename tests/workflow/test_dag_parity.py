@@ -1,4 +1,6 @@
-"""Snakemake's rules and DVC's stages are one DAG: same names, commands, outputs and code deps."""
+"""Snakemake's rules and DVC's stages are one DAG: same names, commands, outputs and code deps,
+for the CALVIN branch (dvc.yaml, params.yaml alone) and the AgileX branch
+(workflow/agilex/dvc.yaml, params.yaml + workflow/params/agilex.yaml)."""
 
 from __future__ import annotations
 
@@ -12,6 +14,8 @@ import yaml
 from workflow_helpers import ROOT, run_snakemake
 
 IGNORED_PARTS = ("__pycache__",)
+AGILEX_DVC = "workflow/agilex/dvc.yaml"
+AGILEX_OVERLAY = "workflow/params/agilex.yaml"
 
 
 @dataclass
@@ -53,10 +57,10 @@ def _files(path: Path) -> set[str]:
             and p.suffix != ".pyc"}
 
 
-def snakemake_steps(*extra: str) -> dict[str, Step]:
+def snakemake_steps(*extra: str, targets: tuple[str, ...] = ("all", "sim_report")
+                    ) -> dict[str, Step]:
     """The jobs of a forced dry run of every target, parsed from ``-n -p`` output."""
-    proc = run_snakemake(["-n", "-p", "--forceall", "--cores", "1", "all", "sim_report",
-                          *extra], cwd=ROOT)
+    proc = run_snakemake(["-n", "-p", "--forceall", "--cores", "1", *targets, *extra], cwd=ROOT)
     assert proc.returncode == 0, proc.stdout
     steps: dict[str, Step] = {}
     cur: Step | None = None
@@ -86,14 +90,17 @@ def snakemake_steps(*extra: str) -> dict[str, Step]:
     return steps
 
 
-def dvc_steps() -> tuple[dict[str, Step], dict[str, list[str]]]:
-    """The stages of dvc.yaml as DVC resolves them, and the params keys of each."""
+def dvc_steps(dvcfile: str = "dvc.yaml") -> tuple[dict[str, Step], dict[str, list[str]]]:
+    """The stages of ``dvcfile`` as DVC resolves them, and the params keys of each
+    (``<params file>:<key>``)."""
     from dvc.repo import Repo
 
     steps: dict[str, Step] = {}
     keys: dict[str, list[str]] = {}
     with Repo(str(ROOT)) as repo:
         for st in repo.index.stages:
+            if Path(st.dvcfile.path).resolve() != (ROOT / dvcfile).resolve():
+                continue
             argv, params = split_command(st.cmd)
             # A persist out is a training stage's checkpoints folder: DVC tracks it (kept
             # across reruns, pushed and pulled), Snakemake does not declare it (its rules
@@ -106,7 +113,8 @@ def dvc_steps() -> tuple[dict[str, Step], dict[str, list[str]]]:
             step.deps = [d for d in st.deps if not hasattr(d, "params")]
             for dep in st.deps:
                 if hasattr(dep, "params"):
-                    keys[st.name] += list(dep.params or [])
+                    where = Path(str(dep.fs_path)).resolve().relative_to(ROOT.resolve())
+                    keys[st.name] += [f"{where}:{k}" for k in dep.params or []]
             steps[st.name] = step
     made = set().union(*(s.outputs for s in steps.values()))
     for step in steps.values():  # what another stage makes is data, not code
@@ -152,15 +160,49 @@ def test_same_code_deps(both: tuple[dict[str, Step], dict[str, Step]]) -> None:
         assert step.code == dvc[name].code, name
 
 
-def test_dvc_params_keys_exist() -> None:
-    params = yaml.safe_load((ROOT / "params.yaml").read_text())
-    for name, keys in dvc_steps()[1].items():
+@pytest.mark.parametrize("dvcfile", ["dvc.yaml", AGILEX_DVC])
+def test_dvc_params_keys_exist(dvcfile: str) -> None:
+    for name, keys in dvc_steps(dvcfile)[1].items():
         assert keys, f"{name}: lists no params"
-        for key in keys:
-            node = params
+        for entry in keys:
+            where, key = entry.split(":")
+            node = yaml.safe_load((ROOT / where).read_text())
             for part in key.split("."):
-                assert isinstance(node, dict) and part in node, f"{name}: params key {key}"
+                assert isinstance(node, dict) and part in node, f"{name}: params key {entry}"
                 node = node[part]
+
+
+@pytest.fixture(scope="module")
+def agilex() -> tuple[dict[str, Step], dict[str, Step]]:
+    return (snakemake_steps("--configfile", AGILEX_OVERLAY, targets=("all",)),
+            dvc_steps(AGILEX_DVC)[0])
+
+
+def test_agilex_branch_is_one_dag(agilex: tuple[dict[str, Step], dict[str, Step]]) -> None:
+    """The AgileX DVC file runs what `snakemake all --configfile agilex.yaml` runs: the same
+    jobs, commands (params.yaml, then the overlay), outputs and code deps."""
+    smk, dvc = agilex
+    assert "generate_agilex_data" in smk and "eval_agilex@concat" in smk
+    assert sorted(smk) == sorted(dvc)
+    for name, step in smk.items():
+        assert step.argv == dvc[name].argv, name
+        assert step.params_files == dvc[name].params_files == ["params.yaml", AGILEX_OVERLAY]
+        assert step.outputs == dvc[name].outputs, name
+        assert step.code and step.code == dvc[name].code, name
+
+
+def test_agilex_dvc_tracks_the_overlay() -> None:
+    """Each AgileX stage that reads a key the overlay sets lists it under the overlay too (a
+    changed overlay value reruns it, as in Snakemake)."""
+    overlay = yaml.safe_load((ROOT / AGILEX_OVERLAY).read_text())
+    for name, keys in dvc_steps(AGILEX_DVC)[1].items():
+        base = {k.split(":")[1] for k in keys if k.startswith("params.yaml:")}
+        over = {k.split(":")[1] for k in keys if k.startswith(AGILEX_OVERLAY + ":")}
+        for key in base:
+            node = overlay
+            for part in key.split("."):
+                node = node.get(part) if isinstance(node, dict) else None
+            assert (node is None) == (key not in over), f"{name}: {key}"
 
 
 def test_overlays_are_handed_on() -> None:

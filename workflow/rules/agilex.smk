@@ -1,26 +1,10 @@
 # The AgileX branch (paper 4.1's dual-arm platform), included when data.format is agilex
 # (workflow/params/agilex.yaml: the embedded dual-arm table; point data.root at a folder of real
 # AgileX episodes instead and no rule makes it). The stages between (clips, encoders, world
-# models, features, policies) are the CALVIN branch's rules on the AgileX clips. Snakemake only:
-# dvc.yaml holds the CALVIN branch, so these rules list their params keys here.
+# models, features, policies) are the CALVIN branch's rules on the AgileX clips. Their params
+# keys are workflow/agilex/dvc.yaml's lists (the same stages for DVC).
 
-AGILEX_PARAMS = {
-    "generate_agilex_data": ["base.seed", "agilex"],
-    "eval_agilex": ["base.seed", "agilex", "policy.execute_steps", "clips.image_size"],
-    "render_table3": ["agilex", "policy.variants"],
-}
 AGILEX_CODE = sorted(glob("mowm/agilex/*.py")) + ["mowm/data/agilex.py"]
-
-
-def agilex_values(rule):
-    return {k: _lookup(k) for k in AGILEX_PARAMS[rule]}
-
-
-def _lookup(key):
-    node = config
-    for part in key.split("."):
-        node = node[part]
-    return node
 
 
 if config["data"]["root"] == config["agilex"]["root"]:
@@ -32,7 +16,7 @@ if config["data"]["root"] == config["agilex"]["root"]:
             directory(config["data"]["root"]),
         params:
             params=PARAMS,
-            values=agilex_values("generate_agilex_data"),
+            values=param_values("generate_agilex_data", AGILEX_STAGE_PARAMS),
         log:
             f"logs/generate_agilex_data/{PROFILE}.log",
         benchmark:
@@ -52,7 +36,7 @@ rule eval_agilex:
         directory(f"{RESULTS}/eval_agilex/mowm_{{variant}}"),
     params:
         params=PARAMS,
-        values=agilex_values("eval_agilex"),
+        values=param_values("eval_agilex", AGILEX_STAGE_PARAMS),
     log:
         f"logs/eval_agilex/{PROFILE}_{{variant}}.log",
     benchmark:
@@ -80,7 +64,7 @@ rule render_table3:
         summary=f"{REPORTS}/summary.json",
     params:
         params=PARAMS,
-        values=agilex_values("render_table3"),
+        values=param_values("render_table3", AGILEX_STAGE_PARAMS),
     log:
         f"logs/render_table3/{PROFILE}.log",
     conda:

@@ -7,10 +7,23 @@ import yaml
 # engines. A job's `values` param holds their values, so Snakemake's `params` rerun trigger
 # reruns exactly the jobs whose keys changed (in params.yaml or an overlay), as `dvc repro` does;
 # the params files themselves are not inputs (editing one section must not rerun every stage).
-STAGE_PARAMS = {
-    name: stage.get("do", stage).get("params", [])
-    for name, stage in yaml.safe_load(Path("dvc.yaml").read_text())["stages"].items()
-}
+def _stage_params(dvcfile):
+    """{stage: [keys]} of a dvc.yaml; a ``{file: [keys]}`` entry (the AgileX file lists keys
+    per params file) adds its keys, each once."""
+    out = {}
+    for name, stage in yaml.safe_load(Path(dvcfile).read_text())["stages"].items():
+        keys = []
+        for entry in stage.get("do", stage).get("params", []):
+            listed = [entry] if isinstance(entry, str) else [k for v in entry.values() for k in v]
+            for key in listed:
+                if key not in keys:
+                    keys.append(key)
+        out[name] = keys
+    return out
+
+
+STAGE_PARAMS = _stage_params("dvc.yaml")
+AGILEX_STAGE_PARAMS = _stage_params("workflow/agilex/dvc.yaml")  # the AgileX-only stages
 
 
 # a rule's scheduled cores: the torch threads its command pins (base.threads, a param so that
@@ -18,10 +31,11 @@ STAGE_PARAMS = {
 THREADS = config["base"].get("threads") or workflow.cores
 
 
-def param_values(stage):
-    """{key: value} of the params keys that ``stage`` reads, from the merged config."""
+def param_values(stage, table=STAGE_PARAMS):
+    """{key: value} of the params keys that ``stage`` reads (in ``table``), from the merged
+    config."""
     values = {}
-    for key in STAGE_PARAMS[stage]:
+    for key in table[stage]:
         node = config
         for part in key.split("."):
             node = node[part]
