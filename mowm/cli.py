@@ -68,6 +68,21 @@ def add_stage_parser(subparsers: argparse._SubParsersAction, name: str, help: st
     return p
 
 
+def add_generate_parser(subparsers: argparse._SubParsersAction, name: str, help: str,
+                        section: str, generate: Callable[..., object]) -> None:
+    """Subcommand ``name`` of a data generator: :func:`add_stage_parser` plus ``--root`` and
+    ``--workers`` (defaults: ``<section>.root`` / ``<section>.workers``); it runs
+    ``generate(params, root=, workers=, progress=)`` and exits 0."""
+    def run(args: argparse.Namespace, params: Params) -> int:
+        generate(params, root=args.root, workers=args.workers, progress=not args.no_progress)
+        return 0
+
+    p = add_stage_parser(subparsers, name, help, run)
+    p.add_argument("--root", default=None, help=f"dataset root (default: {section}.root)")
+    p.add_argument("--workers", type=int, default=None,
+                   help=f"processes (default: {section}.workers)")
+
+
 def pin_threads(threads: int | None) -> None:
     """Run torch ops of this process on ``threads`` CPU threads (None: torch's default)."""
     if threads is not None:

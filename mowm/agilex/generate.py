@@ -140,21 +140,10 @@ def generate(params: Params, root: str | os.PathLike[str] | None = None,
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``generate-agilex-data`` subcommand."""
-    from mowm.cli import add_params_arg
+    from mowm.cli import add_generate_parser
 
-    p = subparsers.add_parser("generate-agilex-data",
-                              help="expert episodes of the dual-arm table (AgileX HDF5 layout)")
-    add_params_arg(p)
-    p.add_argument("--root", default=None, help="dataset root (default: agilex.root)")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: agilex.workers)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    add_generate_parser(subparsers, "generate-agilex-data", "expert episodes of the dual-arm "
+                        "table (AgileX HDF5 layout)", "agilex", generate)
 
 
-def run(args: argparse.Namespace, params: Params) -> int:
-    """CLI entry: generate and print the summary; 0 on success."""
-    generate(params, root=args.root, workers=args.workers, progress=not args.no_progress)
-    return 0
-
-
-__all__ = ["fingerprint", "generate", "plan", "register", "run"]
+__all__ = ["fingerprint", "generate", "plan", "register"]

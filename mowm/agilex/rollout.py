@@ -156,16 +156,13 @@ def _evaluate(params: Params, variant: str, cfg: Any, out: Path, path: Path,
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``eval-agilex`` subcommand."""
-    from mowm.cli import add_params_arg
+    from mowm.cli import add_stage_parser
 
-    p = subparsers.add_parser("eval-agilex",
-                              help="closed-loop success of a policy on the dual-arm table")
-    add_params_arg(p)
+    p = add_stage_parser(subparsers, "eval-agilex",
+                         "closed-loop success of a policy on the dual-arm table", run)
     p.add_argument("--variant", required=True, help="a trained fusion variant")
     p.add_argument("--out", default=None, help="results dir (default: results/<profile>/"
                                                "eval_agilex/mowm_<variant>)")
-    p.add_argument("--no-progress", action="store_true", help="no per-episode lines")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace, params: Params) -> int:

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from mowm.data.formats import DATASETS, FrameLayout
+from mowm.data.formats import DATASETS, FrameLayout, split_dir
 from mowm.data.safe_npy import DatasetError
 
 CAMERAS: tuple[str, ...] = ("cam_high", "cam_left_wrist", "cam_right_wrist")
@@ -233,10 +233,7 @@ class AgilexSplit:
 @DATASETS.register("agilex")
 def open_split(root: str | os.PathLike[str], split: str) -> AgilexSplit:
     """Open and check ``<root>/<split>``; :class:`DatasetError` names the first bad file."""
-    path = Path(root) / split
-    if not path.is_dir():
-        raise DatasetError(path, f"split directory {split!r} is missing from dataset root")
-    return AgilexSplit(path)
+    return AgilexSplit(split_dir(root, split))
 
 
 # -------------------------------------------------------------------- writing

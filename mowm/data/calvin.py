@@ -26,7 +26,7 @@ from typing import Any, Self
 
 import numpy as np
 
-from mowm.data.formats import CALVIN_LAYOUT, DATASETS
+from mowm.data.formats import CALVIN_LAYOUT, DATASETS, split_dir
 from mowm.data.safe_npy import DatasetError, load_npy, load_pickled_dict
 from mowm.io import atomic_dir
 
@@ -257,10 +257,8 @@ class CalvinSplit:
 @DATASETS.register("calvin")
 def open_split(root: str | os.PathLike[str], split: str) -> CalvinSplit:
     """Open ``<root>/<split>``; :class:`DatasetError` if it is missing."""
-    path = Path(root) / split
-    if not path.is_dir():
-        raise DatasetError(path, f"split directory {split!r} is missing from dataset root")
-    return CalvinSplit(path)
+    return CalvinSplit(split_dir(root, split))
+
 
 
 def is_complete(root: str | os.PathLike[str]) -> bool:

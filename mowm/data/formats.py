@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol
 
+from mowm.data.safe_npy import DatasetError
 from mowm.registry import Registry, import_plugins
 
 
@@ -61,6 +63,14 @@ DATASETS: Registry[OpenSplit] = Registry("dataset format")
 FORMAT_MODULES: tuple[str, ...] = ("mowm.data.calvin", "mowm.data.agilex")
 
 
+def split_dir(root: str | os.PathLike[str], split: str) -> Path:
+    """``<root>/<split>``, a directory; :class:`DatasetError` naming it if it is missing."""
+    path = Path(root) / split
+    if not path.is_dir():
+        raise DatasetError(path, f"split directory {split!r} is missing from dataset root")
+    return path
+
+
 def open_dataset_split(fmt: str, root: str | os.PathLike[str], split: str) -> Any:
     """Split ``split`` of the dataset at ``root`` in the format ``fmt`` (``data.format``)."""
     import_plugins(FORMAT_MODULES, "dataset format")
@@ -68,4 +78,4 @@ def open_dataset_split(fmt: str, root: str | os.PathLike[str], split: str) -> An
 
 
 __all__ = ["CALVIN_LAYOUT", "DATASETS", "FORMAT_MODULES", "FrameLayout", "OpenSplit",
-           "open_dataset_split"]
+           "open_dataset_split", "split_dir"]

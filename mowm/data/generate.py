@@ -328,21 +328,11 @@ def format_summary(s: dict[str, Any]) -> str:
 # ----------------------------------------------------------------------------------- CLI
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``generate-sim-data`` subcommand."""
-    from mowm.cli import add_params_arg
+    from mowm.cli import add_generate_parser
 
-    p = subparsers.add_parser("generate-sim-data", help="expert play data in CALVIN's format")
-    add_params_arg(p)
-    p.add_argument("--root", default=None, help="dataset root (default: data.root)")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: data.workers)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
-
-
-def run(args: argparse.Namespace, params: Params) -> int:
-    """CLI entry: generate, print the summary; 0 on success."""
-    generate(params, root=args.root, workers=args.workers, progress=not args.no_progress)
-    return 0
+    add_generate_parser(subparsers, "generate-sim-data", "expert play data in CALVIN's format",
+                        "data", generate)
 
 
 __all__ = ["assemble", "episode_config", "generate", "load_done", "plan_jobs", "register",
-           "run", "run_job"]
+           "run_job"]
