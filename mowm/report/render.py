@@ -50,6 +50,7 @@ def environment() -> Any:
     env.filters["stat"] = fmt_stat
     env.filters["f3"] = lambda x: f"{x:.3f}"
     env.filters["f2"] = lambda x: f"{x:.2f}"
+    env.filters["sig3"] = lambda x: f"{x:.3g}"  # small errors (AgileX's 3e-4 rad^2)
     return env
 
 

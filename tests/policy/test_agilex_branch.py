@@ -108,5 +108,7 @@ def test_eval_agilex_resumes_and_table3(branch: tuple[Path, list[str]],
     text = (tmp / "reports" / "agilex_smoke" / "table3.md").read_text()
     assert [row["variant"] for row in r["rows"]] == ["none", "concat"]
     assert "reports no numbers for its AgileX platform" in text and "| `concat` |" in text
+    mse = r["rows"][0]["action_mse"]  # three significant digits: errors are ~1e-4 rad^2
+    assert f"| {mse:.3g} |" in text and mse != float(f"{mse:.3f}")
     summary = json.loads((tmp / "reports" / "agilex_smoke" / "summary.json").read_text())
     assert summary["variants"]["none"]["seeds"] == [0, 1]
