@@ -21,6 +21,9 @@ DEFAULT_EXPERIMENT = "mowm"
 MAX_METRICS_PER_BATCH = 1000  # MLflow's log_batch limits
 MAX_PARAMS_PER_BATCH = 100
 MAX_PARAM_LENGTH = 6000
+# MLflow 3's UI opens an experiment without this tag on its GenAI page ("Send your first trace");
+# with it, on the training runs (the value its bundle knows: ExperimentKind)
+KIND_TAG, KIND = "mlflow.experimentKind", "custom_model_development"
 
 
 def tracking_uri(uri: str | None = None) -> str:
@@ -85,10 +88,12 @@ class Tracker:
 
         exp = self.client.get_experiment_by_name(name)
         if exp is not None:
+            if KIND_TAG not in exp.tags:  # made by an older mowm; a kind set by hand is kept
+                self.client.set_experiment_tag(exp.experiment_id, KIND_TAG, KIND)
             return exp.experiment_id
         try:
             return self.client.create_experiment(
-                name, artifact_location=artifact_location(self.uri, name))
+                name, artifact_location=artifact_location(self.uri, name), tags={KIND_TAG: KIND})
         except MlflowException:  # created by a concurrent process meanwhile
             exp = self.client.get_experiment_by_name(name)
             if exp is None:

@@ -47,3 +47,25 @@ def test_it_execs_mlflow_server_on_the_tracking_store(
     assert calls == [[sys.executable, "-m", "mlflow", "server", "--backend-store-uri", uri,
                       "--host", "127.0.0.1", "--port", "5123", "--workers", "1"]]
     assert os.environ[ui.JOB_EXECUTION_ENV] == "false"
+
+
+def test_it_prints_the_experiments_runs_in_model_training_mode(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The URL printed opens the runs of params' experiment in the UI's model-training mode;
+    the store is read, not written (an empty file stays empty)."""
+    from mowm.tracking import Tracker
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    exp = Tracker("stage_u", uri=uri, experiment="mowm").experiment_id
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    monkeypatch.setattr(os, "execv", lambda exe, argv: None)
+    assert main(["ui", "--params", PARAMS, "--port", "5124"]) == 0
+    err = capsys.readouterr().err
+    assert f"http://127.0.0.1:5124/#/experiments/{exp}/runs?workflowType=machine_learning" in err
+    empty = tmp_path / "empty.db"
+    empty.touch()
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{empty}")
+    assert main(["ui", "--params", PARAMS, "--port", "5124"]) == 0
+    assert "open http://127.0.0.1:5124/ " in capsys.readouterr().err
+    assert empty.stat().st_size == 0

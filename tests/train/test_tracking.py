@@ -112,6 +112,21 @@ def test_tracker_reopens_only_known_runs(uri: str) -> None:
     assert again.client.get_run(t.run_id).data.metrics == {"a": 1.0, "b": 2.0}
 
 
+def test_the_experiment_is_tagged_for_model_training(uri: str) -> None:
+    """A new experiment gets the kind tag, an older one without it gets it on the next run, and
+    a kind a user set is kept."""
+    from mowm.tracking import KIND, KIND_TAG
+
+    t = Tracker("stage_k", uri=uri, experiment="mowm-kind")
+    assert t.client.get_experiment(t.experiment_id).tags[KIND_TAG] == KIND
+    old = t.client.create_experiment("mowm-old")
+    Tracker("stage_k", uri=uri, experiment="mowm-old")
+    assert t.client.get_experiment(old).tags[KIND_TAG] == KIND
+    t.client.set_experiment_tag(old, KIND_TAG, "genai_development")
+    Tracker("stage_k", uri=uri, experiment="mowm-old")
+    assert t.client.get_experiment(old).tags[KIND_TAG] == "genai_development"
+
+
 def test_record_model_tags_attaches_and_ends_the_run(uri: str, tmp_path: Path) -> None:
     """The end of a training stage: its run gets the final metrics, the model's path, the
     artifacts, and ends; an untracked stage (no run id) records nothing."""

@@ -9,7 +9,10 @@ and a policy run with metrics. Headless Chromium then renders MLflow 3's UI (a h
   alone redirects to an overview page without runs): it must show the experiment's name and
   the name of every stage's run;
 * ``#/experiments/<id>/runs/<run id>``, a policy run's page: its name, one of its metric keys
-  and the header ``Metrics (<number of metric keys>)`` of its metrics table.
+  and the header ``Metrics (<number of metric keys>)`` of its metrics table;
+* the URL ``mowm ui`` prints, the page a user opens first: the runs table in the UI's
+  model-training mode (its "Model registry" tab, every stage's run), not the GenAI page
+  ("Send your first trace") where MLflow 3.18 opens an experiment by default.
 
 The text is the DOM after the scripts ran, without scripts, styles and tags, so only what the
 React app rendered from the server's data can match.
@@ -101,6 +104,19 @@ def check_run_page(base: str, exp_id: str, run: dict[str, Any]) -> None:
     assert not missing, f"{url} does not show {missing}; its text:\n{text[:3000]}"
 
 
+def check_printed_url(base: str, log: Path, params: Params) -> None:
+    """The URL in ``mowm ui``'s first line opens the stages' runs in model-training mode."""
+    import re
+
+    m = re.search(r"open (http://\S+)", log.read_text(errors="replace"))
+    assert m and m.group(1).startswith(base), f"no URL of {base} in the log"
+    expected = ["Model registry", *expected_stages(params)]
+    text = rendered_text(m.group(1), expected)
+    missing = [s for s in expected if s not in text]
+    assert not missing, f"{m.group(1)} does not show {missing}; its text:\n{text[:3000]}"
+    assert "Send your first trace" not in text, text[:3000]
+
+
 def require_chromium() -> None:
     """Chromium is a system program the README's pip install does not bring: without it the
     test skips with the install command, except under CI (``CI`` set), where it fails, so CI
@@ -122,6 +138,7 @@ def check_ui(wf: Path, params: Params, log: Path) -> None:
         wait_ready(proc, base, log)
         exp_id, by_stage = check_rest(base, params)
         check_runs_page(base, exp_id, params)
+        check_printed_url(base, log, params)
         check_run_page(base, exp_id, by_stage[f"{POLICY_STAGE}_{params.policy.variants[0]}"])
     except AssertionError as e:
         raise AssertionError(f"{e}\n--- mowm ui log:\n{log_tail(log)}") from None
