@@ -23,6 +23,9 @@ import yaml
 from workflow_helpers import SMOKE, snakemake_env
 
 DVC_TIMEOUT_S = 900  # an experiment retrains every policy variant: minutes on 2 cores
+# `dvc status` of the CALVIN branch: a bare `dvc status` also reports every dvc.yaml below
+# (workflow/agilex/dvc.yaml, the AgileX branch, which these runs never reproduce)
+STATUS = ["status", "dvc.yaml"]
 GITIGNORE = "/logs/\n/benchmarks/\n/mlruns/\n/mlflow.db*\n/.snakemake/\n__pycache__/\n"
 
 

@@ -16,6 +16,7 @@ import pytest
 import yaml
 from dvc_helpers import (
     DVC_TIMEOUT_S,
+    STATUS,
     digests,
     git,
     make_dvc_repo,
@@ -72,7 +73,7 @@ def test_training_stages_track_their_checkpoints() -> None:
 
 def test_commit_records_the_smoke_run(dvc_repo: Path) -> None:
     """After ``dvc commit`` (and sim_report's own run) every stage is up to date."""
-    out = must(run_dvc(["status"], dvc_repo))
+    out = must(run_dvc(STATUS, dvc_repo))
     assert "up to date" in out, out
     lock = yaml.safe_load((dvc_repo / "dvc.lock").read_text())["stages"]
     assert sorted(lock) == sorted(stage_names(dvc_repo))
@@ -90,11 +91,11 @@ def test_push_and_pull_through_a_local_remote(repo: Path) -> None:
     assert any(k.startswith("checkpoints/train_policy/") for k in before)
     assert any(k.startswith("models/policy/") for k in before)
     remove(repo, [*gone, ".dvc/cache"])
-    assert "up to date" not in must(run_dvc(["status"], repo))
+    assert "up to date" not in must(run_dvc(STATUS, repo))
     must(run_dvc(["pull"], repo, timeout=DVC_TIMEOUT_S))
     git(["checkout", "--", "."], repo)  # DVC's .gitignore files there are git's, not DVC's
     assert digests(repo, gone) == before
-    assert "up to date" in must(run_dvc(["status"], repo))
+    assert "up to date" in must(run_dvc(STATUS, repo))
 
 
 def test_metrics_show_lists_every_variant(dvc_repo: Path) -> None:
@@ -127,7 +128,7 @@ def test_exp_run_reruns_only_what_reads_policy(repo: Path) -> None:
         args += ["-S", override]
     out = must(run_dvc(args, repo, timeout=DVC_TIMEOUT_S))
     assert stages_run(out) == expected, out
-    assert "up to date" in must(run_dvc(["status"], repo))
+    assert "up to date" in must(run_dvc(STATUS, repo))
     params = yaml.safe_load((repo / "params.yaml").read_text())
     assert params["policy"]["lr"] == pytest.approx(lr)
     shown = json.loads(must(run_dvc(["exp", "show", "--json"], repo)))

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from dvc_helpers import (
     GITIGNORE,
+    STATUS,
     dvc_layout,
     git,
     must,
@@ -31,6 +32,6 @@ def test_dvc_repro_from_scratch_agrees_with_snakemake(smoke_run: SmokeRun,
     must(run_dvc(["init", "-q"], wf))
     out = must(run_dvc(["repro"], wf, timeout=SMOKE_TIMEOUT_S))
     assert stages_run(out) == set(stage_names(wf)), out[-4000:]
-    assert "up to date" in must(run_dvc(["status"], wf))
+    assert "up to date" in must(run_dvc(STATUS, wf))
     assert_same_tables(wf / "reports", smoke_run.wf / "reports" / profile,
                        ("snakemake", "dvc repro"))
