@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from workflow_helpers import ROOT, run_snakemake
+from workflow_helpers import ROOT, copy_workflow, run_snakemake
 
 IGNORED_PARTS = ("__pycache__",)
 AGILEX_DVC = "workflow/agilex/dvc.yaml"
@@ -48,11 +48,11 @@ def split_command(cmd: str) -> tuple[list[str], list[str]]:
     return argv, params
 
 
-def _files(path: Path) -> set[str]:
-    """``path`` itself, or every file below a directory, relative to ROOT."""
+def _files(path: Path, root: Path = ROOT) -> set[str]:
+    """``path`` itself, or every file below a directory, relative to ``root``."""
     if path.is_file():
-        return {path.relative_to(ROOT).as_posix()}
-    return {p.relative_to(ROOT).as_posix() for p in path.rglob("*")
+        return {path.relative_to(root).as_posix()}
+    return {p.relative_to(root).as_posix() for p in path.rglob("*")
             if p.is_file() and not any(part in IGNORED_PARTS for part in p.parts)
             and p.suffix != ".pyc"}
 
@@ -90,16 +90,17 @@ def snakemake_steps(*extra: str, targets: tuple[str, ...] = ("all", "sim_report"
     return steps
 
 
-def dvc_steps(dvcfile: str = "dvc.yaml") -> tuple[dict[str, Step], dict[str, list[str]]]:
-    """The stages of ``dvcfile`` as DVC resolves them, and the params keys of each
+def dvc_steps(dvcfile: str = "dvc.yaml", root: Path = ROOT
+              ) -> tuple[dict[str, Step], dict[str, list[str]]]:
+    """The stages of ``root/dvcfile`` as DVC resolves them, and the params keys of each
     (``<params file>:<key>``)."""
     from dvc.repo import Repo
 
     steps: dict[str, Step] = {}
     keys: dict[str, list[str]] = {}
-    with Repo(str(ROOT)) as repo:
+    with Repo(str(root)) as repo:
         for st in repo.index.stages:
-            if Path(st.dvcfile.path).resolve() != (ROOT / dvcfile).resolve():
+            if Path(st.dvcfile.path).resolve() != (root / dvcfile).resolve():
                 continue
             argv, params = split_command(st.cmd)
             # A persist out is a training stage's checkpoints folder: DVC tracks it (kept
@@ -113,14 +114,14 @@ def dvc_steps(dvcfile: str = "dvc.yaml") -> tuple[dict[str, Step], dict[str, lis
             step.deps = [d for d in st.deps if not hasattr(d, "params")]
             for dep in st.deps:
                 if hasattr(dep, "params"):
-                    where = Path(str(dep.fs_path)).resolve().relative_to(ROOT.resolve())
+                    where = Path(str(dep.fs_path)).resolve().relative_to(root.resolve())
                     keys[st.name] += [f"{where}:{k}" for k in dep.params or []]
             steps[st.name] = step
     made = set().union(*(s.outputs for s in steps.values()))
     for step in steps.values():  # what another stage makes is data, not code
         for dep in step.deps:
             if str(dep.def_path) not in made:
-                step.code |= _files(ROOT / str(dep.def_path))
+                step.code |= _files(root / str(dep.def_path), root)
     return steps, keys
 
 
@@ -160,22 +161,45 @@ def test_same_code_deps(both: tuple[dict[str, Step], dict[str, Step]]) -> None:
         assert step.code == dvc[name].code, name
 
 
+@pytest.fixture(scope="module")
+def agilex_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A scratch copy of the workflow where DVC sees the AgileX file: .dvcignore hides it by
+    default (and test_agilex_file_is_opt_in checks that), as a user who opts in deletes its
+    line."""
+    import subprocess
+    import sys
+
+    root = copy_workflow(tmp_path_factory.mktemp("agilex_dvc") / "wf")
+    ignore = root / ".dvcignore"
+    ignore.write_text(ignore.read_text().replace(f"/{Path(AGILEX_DVC).parent}/\n", ""))
+    subprocess.run([sys.executable, "-m", "dvc", "init", "--no-scm", "-q"], cwd=root, check=True)
+    return root
+
+
+def test_agilex_file_is_opt_in() -> None:
+    """In the checkout DVC does not collect workflow/agilex/dvc.yaml (its stages would join
+    every bare status, push and pull of the CALVIN branch)."""
+    assert not any(name.startswith("generate_agilex") for name in dvc_steps()[0])
+    assert f"/{Path(AGILEX_DVC).parent}/" in (ROOT / ".dvcignore").read_text().splitlines()
+
+
 @pytest.mark.parametrize("dvcfile", ["dvc.yaml", AGILEX_DVC])
-def test_dvc_params_keys_exist(dvcfile: str) -> None:
-    for name, keys in dvc_steps(dvcfile)[1].items():
+def test_dvc_params_keys_exist(dvcfile: str, agilex_root: Path) -> None:
+    root = ROOT if dvcfile == "dvc.yaml" else agilex_root
+    for name, keys in dvc_steps(dvcfile, root)[1].items():
         assert keys, f"{name}: lists no params"
         for entry in keys:
             where, key = entry.split(":")
-            node = yaml.safe_load((ROOT / where).read_text())
+            node = yaml.safe_load((root / where).read_text())
             for part in key.split("."):
                 assert isinstance(node, dict) and part in node, f"{name}: params key {entry}"
                 node = node[part]
 
 
 @pytest.fixture(scope="module")
-def agilex() -> tuple[dict[str, Step], dict[str, Step]]:
+def agilex(agilex_root: Path) -> tuple[dict[str, Step], dict[str, Step]]:
     return (snakemake_steps("--configfile", AGILEX_OVERLAY, targets=("all",)),
-            dvc_steps(AGILEX_DVC)[0])
+            dvc_steps(AGILEX_DVC, agilex_root)[0])
 
 
 def test_agilex_branch_is_one_dag(agilex: tuple[dict[str, Step], dict[str, Step]]) -> None:
@@ -191,11 +215,24 @@ def test_agilex_branch_is_one_dag(agilex: tuple[dict[str, Step], dict[str, Step]
         assert step.code and step.code == dvc[name].code, name
 
 
-def test_agilex_dvc_tracks_the_overlay() -> None:
+def test_agilex_metrics_are_outputs(agilex: tuple[dict[str, Step], dict[str, Step]],
+                                    agilex_root: Path) -> None:
+    """The AgileX file's top-level metrics (relative to the file, not to a wdir) lie inside
+    the outputs of its stages."""
+    outs = set().union(*(s.outputs for s in agilex[1].values()))
+    listed = yaml.safe_load((agilex_root / AGILEX_DVC).read_text())["metrics"]
+    assert listed
+    for m in listed:
+        path = (agilex_root / AGILEX_DVC).parent.joinpath(m).resolve()
+        rel = path.relative_to(agilex_root.resolve()).as_posix()
+        assert any(rel.startswith(o + "/") for o in outs), m
+
+
+def test_agilex_dvc_tracks_the_overlay(agilex_root: Path) -> None:
     """Each AgileX stage that reads a key the overlay sets lists it under the overlay too (a
     changed overlay value reruns it, as in Snakemake)."""
     overlay = yaml.safe_load((ROOT / AGILEX_OVERLAY).read_text())
-    for name, keys in dvc_steps(AGILEX_DVC)[1].items():
+    for name, keys in dvc_steps(AGILEX_DVC, agilex_root)[1].items():
         base = {k.split(":")[1] for k in keys if k.startswith("params.yaml:")}
         over = {k.split(":")[1] for k in keys if k.startswith(AGILEX_OVERLAY + ":")}
         for key in base:

@@ -14,7 +14,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 # What a run of the workflow reads: the entry file, the rules, schema, overlays and profiles, the
 # params, and the code that the rules list as inputs (the commands import the installed mowm).
-WORKFLOW_FILES = ("Snakefile", "params.yaml", "dvc.yaml", "workflow", "mowm")
+WORKFLOW_FILES = ("Snakefile", "params.yaml", "dvc.yaml", ".dvcignore", "workflow", "mowm")
 
 
 def snakemake_env() -> dict[str, str]:

@@ -5,7 +5,9 @@
 # reads in each. Paths are the agilex profile's, written out (DVC's templating reads one params
 # file). A plain `dvc repro` runs the root dvc.yaml (the CALVIN branch) only. With real AgileX
 # episodes, copy this file and the overlay, point data.root at them and drop
-# generate_agilex_data (and eval_agilex: a user's rig has no simulator).
+# generate_agilex_data (and eval_agilex: a user's rig has no simulator). Off by default: the
+# project's .dvcignore hides this folder (else every bare `dvc status`/`push`/`pull` of the
+# CALVIN branch reports these stages too); delete its line to opt in.
 stages:
   generate_agilex_data:
     wdir: ../..
@@ -317,20 +319,20 @@ stages:
     metrics:
     - reports/agilex/summary.json:
         cache: false
-metrics:
-- models/pretrain_encoder/agilex/probe.json
-- models/latent_wm/agilex/metrics.json
-- models/latent_decoder/agilex/metrics.json
-- models/pixel_wm/agilex/metrics.json
-- models/policy/agilex/concat/metrics.json
-- models/policy/agilex/cross_attn/metrics.json
-- models/policy/agilex/pixel_only/metrics.json
-- models/policy/agilex/latent_only/metrics.json
-- models/policy/agilex/none/metrics.json
-- models/policy/agilex/adaptive/metrics.json
-- results/agilex/eval_agilex/mowm_none/results.json
-- results/agilex/eval_agilex/mowm_pixel_only/results.json
-- results/agilex/eval_agilex/mowm_latent_only/results.json
-- results/agilex/eval_agilex/mowm_cross_attn/results.json
-- results/agilex/eval_agilex/mowm_concat/results.json
-- results/agilex/eval_agilex/mowm_adaptive/results.json
+metrics:  # top-level metrics are relative to this file (no wdir)
+- ../../models/pretrain_encoder/agilex/probe.json
+- ../../models/latent_wm/agilex/metrics.json
+- ../../models/latent_decoder/agilex/metrics.json
+- ../../models/pixel_wm/agilex/metrics.json
+- ../../models/policy/agilex/concat/metrics.json
+- ../../models/policy/agilex/cross_attn/metrics.json
+- ../../models/policy/agilex/pixel_only/metrics.json
+- ../../models/policy/agilex/latent_only/metrics.json
+- ../../models/policy/agilex/none/metrics.json
+- ../../models/policy/agilex/adaptive/metrics.json
+- ../../results/agilex/eval_agilex/mowm_none/results.json
+- ../../results/agilex/eval_agilex/mowm_pixel_only/results.json
+- ../../results/agilex/eval_agilex/mowm_latent_only/results.json
+- ../../results/agilex/eval_agilex/mowm_cross_attn/results.json
+- ../../results/agilex/eval_agilex/mowm_concat/results.json
+- ../../results/agilex/eval_agilex/mowm_adaptive/results.json
