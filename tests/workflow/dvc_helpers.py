@@ -132,7 +132,8 @@ def digests(wf: Path, paths: list[str]) -> dict[str, str]:
     for rel in paths:
         root = wf / rel
         files = [root] if root.is_file() else sorted(p for p in root.rglob("*") if p.is_file())
-        files = [f for f in files if f.name != ".gitignore"]  # git's, not DVC's
+        # git's, not DVC's; Snakemake's marker in directory outputs, which .dvcignore skips
+        files = [f for f in files if f.name not in (".gitignore", ".snakemake_timestamp")]
         for f in files:
             out[f.relative_to(wf).as_posix()] = hashlib.sha256(f.read_bytes()).hexdigest()
     return out
