@@ -33,6 +33,7 @@ stages:
       - mowm/data/calvin.py
       - mowm/data/agilex.py
       - mowm/data/formats.py
+      - mowm/data/idle.py
       - mowm/data/safe_npy.py
     params:
       - base.profile
@@ -202,6 +203,7 @@ stages:
         - ${features.root}/${base.profile}
         - ${text.root}/${base.profile}/text_embeddings.npz
         - mowm/policy/__init__.py
+        - mowm/policy/action_space.py
         - mowm/policy/blocks.py
         - mowm/policy/data.py
         - mowm/policy/denoisers.py

@@ -91,6 +91,9 @@ clips:                     # `mowm preprocess`: clips with aligned temporal samp
   chunk: null              # action chunk length; null = T * interval (the same physical time)
   episode_end: drop        # a clip running past its episode's end: drop | hold (last frame and
                            # absolute target repeat; AgileX demos keep their last second)
+  idle: keep               # keep | drop: clips on the non-idle frames only (steps that leave the
+                           # commanded target unchanged with the fingers at rest; mowm.data.idle)
+  idle_eps: 0.02           # |action| (relative) or |action change| (absolute) of an idle step
 
 tracking:                  # MLflow (browse with `mlflow ui --backend-store-uri sqlite:///mlflow.db`)
   uri: null                # null: $MLFLOW_TRACKING_URI, else sqlite:///<project>/mlflow.db
@@ -195,6 +198,9 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
                            # 0.055 vs 0.081 after 1200 steps, the `none` variant)
   beta_schedule: squaredcos_cap_v2
   execute_steps: 8         # actions of each sampled chunk executed at rollout (<= chunk)
+  action_space: relative   # relative (CALVIN's rel_actions) | pose (the chunk's commanded TCP
+                           # poses relative to the measured TCP: position control,
+                           # mowm.policy.action_space)
   eval_every: 500          # validation action error (scene D clips) every this many steps
   eval_clips: 64
   threads: 1               # train-policy's torch threads (null: base.threads): two variants

@@ -102,6 +102,9 @@ ARMS: dict[str, str] = {
     "b256_lr1e-3_1500_obj_cmd_lay": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                                     "scene_tokens: objects, commanded_pose: true, "
                                     "scene_layout: true",
+    # session 15: the head denoises TCP poses (position control), mowm.policy.action_space
+    "b256_lr1e-3_1500_pose": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                             "action_space: pose",
 }
 FIT_CLIPS = 256
 

@@ -188,7 +188,9 @@ class ClipsConfig:
     ``drop`` (CALVIN's long play episodes lose little) or ``hold`` (the last frame and the
     last absolute target repeat, the robot at rest after the episode: short demonstrations
     keep their final phase, e.g. a gripper opening in the last second; absolute-target
-    formats only).
+    formats only). ``idle``: ``keep`` every frame, or ``drop`` the idle ones (the action leaves
+    the commanded target unchanged, within ``idle_eps``, and the fingers rest:
+    :mod:`mowm.data.idle`), so clips, frame offsets and chunks run on the non-idle frames.
     """
 
     root: str = "data/clips"
@@ -198,10 +200,16 @@ class ClipsConfig:
     image_size: int = 64
     chunk: int | None = None
     episode_end: str = "drop"
+    idle: str = "keep"
+    idle_eps: float = 0.02
 
     def __post_init__(self) -> None:
         if self.episode_end not in ("drop", "hold"):
             raise ParamsError(f"clips.episode_end: drop or hold, got {self.episode_end!r}")
+        if self.idle not in ("keep", "drop"):
+            raise ParamsError(f"clips.idle: keep or drop, got {self.idle!r}")
+        if not self.idle_eps > 0:
+            raise ParamsError(f"clips.idle_eps: must be > 0, got {self.idle_eps}")
         for name in ("T", "interval", "stride", "image_size"):
             if getattr(self, name) < 1:
                 raise ParamsError(f"clips.{name}: must be >= 1, got {getattr(self, name)}")

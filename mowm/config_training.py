@@ -181,6 +181,9 @@ class PolicyConfig(TrainSection):
     # as a state input: the pose CALVIN's relative actions add to (mowm.policy.normalize)
     scene_layout: bool = False  # `state` objects: the fixtures' positions in the clip's scene
     # (the sim's layouts, mowm.sim.scenes) as inputs of their tokens
+    action_space: str = "relative"  # what the head denoises: relative (CALVIN's rel_actions) |
+    # pose (the chunk's commanded TCP poses relative to the measured TCP: position control;
+    # mowm.policy.action_space)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -217,6 +220,8 @@ class PolicyConfig(TrainSection):
             raise ParamsError(f"policy.text_noise: {self.text_noise} must be >= 0")
         if self.execute_steps < 1:
             raise ParamsError("policy.execute_steps: must be >= 1")
+        if self.action_space not in ("relative", "pose"):
+            raise ParamsError(f"policy.action_space: {self.action_space!r} is not relative|pose")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -49,7 +49,8 @@ INSTRUCTION_FILE = "instruction.txt"
 FRAME_CAMERAS: Mapping[str, str] = {"rgb_static": "cam_high", "rgb_left_wrist": "cam_left_wrist",
                                     "rgb_right_wrist": "cam_right_wrist"}
 LAYOUT = FrameLayout(robot_obs=JOINTS, scene_obs=0, action_key="action", action_dim=JOINTS,
-                     target_key="action", target_dim=JOINTS, absolute_actions=True)
+                     target_key="action", target_dim=JOINTS, absolute_actions=True,
+                     gripper_obs=(6, 13))
 _OPEN_FILES = 4  # h5py handles kept open per split (episodes are read in order)
 
 

@@ -13,7 +13,9 @@ A clip needs frames up to ``k + T * interval`` of its own episode; clips that ru
 episode end are dropped (counted in the metadata), or with ``clips.episode_end: hold`` kept
 with the episode's last frame and last (absolute) action repeated past its end (counted too).
 A clip may run past its window's end, since the window start is what CALVIN labels;
-``in_window`` in the index says whether it stays inside.
+``in_window`` in the index says whether it stays inside. With ``clips.idle: drop`` the offsets
+count an episode's non-idle frames only (:mod:`mowm.data.idle`: steps that leave the
+commanded target unchanged with the fingers at rest), so no chunk asks the policy to wait.
 
 On disk, per split, ``<clips.root>/<profile>/<split>/``:
 
@@ -54,6 +56,7 @@ from mowm.config import ClipsConfig, Params
 from mowm.config_sections import ParamsError
 from mowm.data.calvin import SPLITS, CalvinSplit, DatasetError, atomic_dir
 from mowm.data.formats import CALVIN_LAYOUT, FrameLayout, open_dataset_split
+from mowm.data.idle import active_frames
 
 FORMAT = "mowm-clips/1"
 INDEX_FILE = "index.npz"
@@ -75,10 +78,14 @@ class ClipPlan:
     windows: int
     dropped: int  # clip starts whose span runs past the episode end
     held: int = 0  # clips kept past the episode end, its last frame and action repeated
+    idle: int = 0  # idle frames left out of the timelines (clips.idle: drop)
 
 
 def plan_clips(split: CalvinSplit, cfg: ClipsConfig) -> ClipPlan:
-    """Aligned sampling: frame ids ``k + i * interval`` (i = 0..T), actions from ``k``."""
+    """Aligned sampling: frame ids ``k + i * interval`` (i = 0..T), actions from ``k``.
+
+    The offsets count the frames of the episode's timeline: all its frames, or with
+    ``clips.idle: drop`` its non-idle ones (:func:`mowm.data.idle.active_frames`)."""
     hold = cfg.episode_end == "hold"
     if hold and not split.layout.absolute_actions:
         raise ParamsError(f"clips.episode_end: hold repeats the last action past an episode's "
@@ -89,7 +96,9 @@ def plan_clips(split: CalvinSplit, cfg: ClipsConfig) -> ClipPlan:
     starts = eps[order, 0]
     windows = np.asarray(split.lang["info"]["indx"], dtype=np.int64).reshape(-1, 2)
     offsets = np.arange(cfg.T + 1, dtype=np.int64) * cfg.interval
-    rows: list[tuple[int, int, int, int]] = []
+    chunk = np.arange(cfg.chunk_len, dtype=np.int64)
+    timelines: dict[int, np.ndarray] = {}
+    frames, actions, rows = [], [], []
     dropped = held = 0
     for j, (s, e) in enumerate(windows):
         pos = int(np.searchsorted(starts, s, side="right")) - 1
@@ -97,21 +106,31 @@ def plan_clips(split: CalvinSplit, cfg: ClipsConfig) -> ClipPlan:
             raise DatasetError(split.path, f"annotation {j} window ({s}, {e}) is not within "
                                            "one episode")
         ep = int(order[pos])
-        ep_end = int(eps[ep, 1])
-        for k in range(int(s), int(e) + 1, cfg.stride):
-            if k + cfg.span > ep_end:
+        if ep not in timelines:
+            lo, hi = int(eps[ep, 0]), int(eps[ep, 1])
+            timelines[ep] = np.arange(lo, hi + 1, dtype=np.int64) if cfg.idle == "keep" \
+                else active_frames(split, lo, hi, cfg.idle_eps)
+        line = timelines[ep]
+        last = len(line) - 1
+        first_p = int(np.searchsorted(line, s))
+        end_p = int(np.searchsorted(line, e, side="right")) - 1
+        for p in range(first_p, end_p + 1, cfg.stride):
+            if p + cfg.span > last:
                 if not hold:
                     dropped += 1
                     continue
                 held += 1
-            rows.append((k, j, ep, ep_end))
-    arr = np.array(rows, dtype=np.int64).reshape(-1, 4)
-    k, last = arr[:, :1], arr[:, 3:]
-    return ClipPlan(frame_ids=np.minimum(k + offsets[None, :], last), action_start=k[:, 0].copy(),
-                    action_ids=np.minimum(k + np.arange(cfg.chunk_len)[None, :], last),
-                    lang_index=arr[:, 1].copy(), episode=arr[:, 2].copy(),
-                    in_window=(k[:, 0] + cfg.span <= windows[arr[:, 1], 1]),
-                    windows=len(windows), dropped=dropped, held=held)
+            frames.append(line[np.minimum(p + offsets, last)])
+            actions.append(line[np.minimum(p + chunk, last)])
+            rows.append((j, ep, p + cfg.span <= last and line[min(p + cfg.span, last)] <= e))
+    arr = np.array(rows, dtype=np.int64).reshape(-1, 3)
+    frame_ids = np.array(frames, dtype=np.int64).reshape(-1, cfg.T + 1)
+    return ClipPlan(frame_ids=frame_ids, action_start=frame_ids[:, 0].copy(),
+                    action_ids=np.array(actions, dtype=np.int64).reshape(-1, cfg.chunk_len),
+                    lang_index=arr[:, 0].copy(), episode=arr[:, 1].copy(),
+                    in_window=arr[:, 2].astype(bool), windows=len(windows), dropped=dropped,
+                    held=held, idle=sum(int(eps[ep, 1] - eps[ep, 0] + 1) - len(line)
+                                        for ep, line in timelines.items()))
 
 
 def resize_image(img: np.ndarray, size: int) -> np.ndarray:
@@ -207,7 +226,8 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
         "frame_ids": frame_ids, "robot_obs": robot_obs, "scene_obs": scene_obs,
         "target_obs": target_obs, "frame_scene": frame_scene,
         "clip_frame_ids": plan.frame_ids, "clip_frame_rows": rows.astype(np.int64),
-        "action_slice": np.stack([plan.action_start, plan.action_start + chunk], axis=1),
+        "action_slice": np.stack([plan.action_start, plan.action_start + chunk], axis=1)
+        if cfg.idle == "keep" else np.stack([plan.action_ids[:, 0], plan.action_ids[:, -1] + 1], 1),
         "actions": rel[act_rows], "lang_index": plan.lang_index, "episode": plan.episode,
         "in_window": plan.in_window,
     })
@@ -220,7 +240,8 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
         "counts": {"windows": plan.windows, "windows_with_clips": len(np.unique(plan.lang_index)),
                    "clips": n, "clips_in_window": int(plan.in_window.sum()),
                    "dropped_past_episode_end": plan.dropped,
-                   "held_past_episode_end": plan.held, "frames": len(frame_ids),
+                   "held_past_episode_end": plan.held, "idle_frames_dropped": plan.idle,
+                   "frames": len(frame_ids),
                    "action_frames": len(action_ids)},
         "lang": {"ann": [str(x) for x in lang["ann"]], "task": [str(x) for x in lang["task"]]},
         "scenes": scene_names,

@@ -43,7 +43,8 @@ class FrameLayout:
     absolute target and how many of its leading values ``target_obs`` keeps (the previous
     frame's target; ``robot_obs[:target_dim]`` at an episode's first frame);
     ``absolute_actions``: whether the action label is an absolute target (repeating the last
-    one holds the robot still: ``clips.episode_end: hold`` needs it).
+    one holds the robot still: ``clips.episode_end: hold`` needs it); ``gripper_obs``: the
+    ``robot_obs`` indices of the finger openings (:mod:`mowm.data.idle`).
     """
 
     robot_obs: int
@@ -53,11 +54,13 @@ class FrameLayout:
     target_key: str
     target_dim: int
     absolute_actions: bool = False
+    gripper_obs: tuple[int, ...] = ()
 
 
 CALVIN_LAYOUT = FrameLayout(robot_obs=15, scene_obs=24, action_key="rel_actions", action_dim=7,
-                            target_key="actions", target_dim=6)
-"""CALVIN: robot_obs (15), scene_obs (24), 7-d relative actions, the absolute TCP target."""
+                            target_key="actions", target_dim=6, gripper_obs=(6,))
+"""CALVIN: robot_obs (15), scene_obs (24), 7-d relative actions, the absolute TCP target, the
+gripper width at robot_obs[6]."""
 
 DATASETS: Registry[OpenSplit] = Registry("dataset format")
 FORMAT_MODULES: tuple[str, ...] = ("mowm.data.calvin", "mowm.data.agilex")

@@ -13,7 +13,9 @@
 * ``target_obs`` [B, 6] (raw): the controller's commanded TCP pose (xyz, euler), with
   ``policy.commanded_pose``: the head reads its offset from the measured TCP
   (:func:`~mowm.policy.normalize.commanded_offset`), the state CALVIN's relative actions add to;
-* ``actions`` [B, chunk, 7] (raw ``rel_actions``): for :meth:`Policy.loss`.
+* ``actions`` [B, chunk, 7] (raw ``rel_actions``): for :meth:`Policy.loss`; the head denoises
+  them as they are or, with ``policy.action_space: pose``, as TCP poses
+  (:mod:`mowm.policy.action_space`, which also needs ``target_obs``).
 
 The world models' parameters are not part of the policy: features come in as tensors. Saved
 as ``model_config.json`` (constructor arguments, ``extra``) + ``model.safetensors`` (weights
@@ -31,6 +33,7 @@ import torch
 
 from mowm.config import PolicyConfig
 from mowm.data.formats import CALVIN_LAYOUT
+from mowm.policy.action_space import to_pose, to_relative
 from mowm.policy.fusion import FUSIONS, build_fusion
 from mowm.policy.head import DiffusionHead, HeadCondition
 from mowm.policy.normalize import (
@@ -48,12 +51,12 @@ ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "hea
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
              "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
              "angles", "scene_relative", "scene_text", "scene_tokens", "scene_yaw",
-             "robot_state", "commanded_pose", "scene_layout")
+             "robot_state", "commanded_pose", "scene_layout", "action_space")
 # keys a model saved before they existed lacks
 ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
                  "angles": "raw", "scene_relative": False, "scene_text": False,
                  "scene_tokens": "mlp", "scene_yaw": False, "robot_state": "full",
-                 "commanded_pose": False, "scene_layout": False}
+                 "commanded_pose": False, "scene_layout": False, "action_space": "relative"}
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 
@@ -80,6 +83,11 @@ class Policy(SavedModel):
         # CALVIN's 7-d actions end in a binary gripper (+-1, snapped when sampling); AgileX's
         # 14 joint targets are continuous, grippers included
         self.binary_gripper = action_dim == CALVIN_LAYOUT.action_dim
+        self.pose = cfg.action_space == "pose"  # mowm.policy.action_space
+        if self.pose and action_dim != CALVIN_LAYOUT.action_dim:
+            raise ValueError(f"policy.action_space: pose is for CALVIN's 7-d relative actions; "
+                             f"these {action_dim}-d actions are absolute targets already: use "
+                             "relative")
         self.extra: dict[str, Any] = {}  # saved with the config (e.g. world model hashes)
         self.fusion = build_fusion(variant, cfg, c_low=c_low, c_latent=c_latent, d_text=d_text,
                                    n_tokens=n_tokens, image_size=image_size)
@@ -96,7 +104,8 @@ class Policy(SavedModel):
         """Batch keys the policy reads (besides ``actions`` for the loss): the fusion's
         inputs (:meth:`Fusion.needs`, which world models to run) plus the text and state."""
         own = self.fusion.needs()
-        keys = ("text_pooled", "robot_obs") + (("target_obs",) if self.cfg.commanded_pose else ())
+        target = self.cfg.commanded_pose or self.pose
+        keys = ("text_pooled", "robot_obs") + (("target_obs",) if target else ())
         return (*own, *(k for k in keys if k not in own))
 
     def fit_statistics(self, actions: torch.Tensor, robot_obs: torch.Tensor,
@@ -107,10 +116,22 @@ class Policy(SavedModel):
         :func:`mowm.policy.normalize.clip_statistics`); ``scene_obs`` for the variants that
         read it (``state``), ``target_obs`` with ``policy.commanded_pose``
         (:func:`~mowm.policy.normalize.clip_targets`), ``fixtures`` with
-        ``policy.scene_layout``."""
-        self.action_norm.fit(actions)
+        ``policy.scene_layout``. ``actions`` [N, chunk, A]: with ``policy.action_space: pose``
+        the statistics are those of the pose chunks (which need ``target_obs``)."""
+        self.action_norm.fit(self.labels(actions, robot_obs, target_obs))
         self.state_norm.fit(self.state_features(robot_obs, target_obs))
         self.fusion.fit_statistics(scene_obs, robot_obs, fixtures)
+
+    def labels(self, actions: torch.Tensor, robot_obs: torch.Tensor,
+               target_obs: torch.Tensor | None) -> torch.Tensor:
+        """The head's targets for relative ``actions`` [B, chunk, A]: themselves, or with
+        ``policy.action_space: pose`` the chunk's poses
+        (:func:`~mowm.policy.action_space.to_pose`)."""
+        if not self.pose:
+            return actions
+        if target_obs is None:
+            raise ValueError("policy.action_space: pose: the batch needs 'target_obs'")
+        return to_pose(actions, robot_obs, target_obs)
 
     def state_features(self, robot_obs: torch.Tensor,
                        target_obs: torch.Tensor | None = None) -> torch.Tensor:
@@ -151,8 +172,9 @@ class Policy(SavedModel):
         """eq. 7 on the batch's normalised ``actions`` [B, chunk, 7]."""
         if batch.get("actions") is None:
             raise ValueError("policy batch needs 'actions' for the loss")
-        return self.head.loss(self.condition(batch), self.action_norm.normalize(batch["actions"]),
-                              generator=generator)
+        cond = self.condition(batch)
+        labels = self.labels(batch["actions"], batch["robot_obs"], batch.get("target_obs"))
+        return self.head.loss(cond, self.action_norm.normalize(labels), generator=generator)
 
     def forward(self, batch: Mapping[str, Any]) -> torch.Tensor:
         """The training loss (:meth:`loss`), so a DDP-wrapped policy syncs its gradients."""
@@ -163,8 +185,11 @@ class Policy(SavedModel):
                snap: bool = False) -> torch.Tensor:
         """An action chunk [B, chunk, action_dim] in raw action units (sampler of
         ``policy.sampler``; call ``.eval()`` first); ``snap`` maps CALVIN's gripper entry onto
-        its exact +-1 (:func:`snap_gripper`; AgileX's continuous joints are left as sampled)."""
+        its exact +-1 (:func:`snap_gripper`; AgileX's continuous joints are left as sampled).
+        Sampled poses (``policy.action_space: pose``) come back as relative actions."""
         a = self.action_norm.unnormalize(self.head.sample(self.condition(batch), generator))
+        if self.pose:
+            a = to_relative(a, batch["robot_obs"].to(a.dtype), batch["target_obs"].to(a.dtype))
         return snap_gripper(a) if snap and self.binary_gripper else a
 
     def config_dict(self) -> dict[str, Any]:

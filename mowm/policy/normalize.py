@@ -101,7 +101,7 @@ def snap_gripper(actions: torch.Tensor, dim: int = GRIPPER_DIM) -> torch.Tensor:
 
 
 def clip_statistics(dataset: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``(actions [N * chunk, 7], robot_obs [N, 15], scene_obs [N, 24])`` of the clips of a
+    """``(actions [N, chunk, 7], robot_obs [N, 15], scene_obs [N, 24])`` of the clips of a
     :class:`~mowm.data.clips.ClipDataset` (its selected clips only; the states of their
     current frames), for :meth:`Normalizer.fit` / ``Policy.fit_statistics``."""
     idx, clips = dataset.index, dataset.clips
@@ -109,7 +109,7 @@ def clip_statistics(dataset: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Ten
     rows = idx["clip_frame_rows"][clips, 0]
     robot_obs = torch.as_tensor(idx["robot_obs"][rows], dtype=torch.float32)
     scene_obs = torch.as_tensor(idx["scene_obs"][rows], dtype=torch.float32)
-    return actions.reshape(-1, actions.shape[-1]), robot_obs, scene_obs
+    return actions, robot_obs, scene_obs
 
 
 def clip_targets(dataset: Any) -> torch.Tensor:

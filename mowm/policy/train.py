@@ -89,7 +89,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
                         model.needs(), hashes=hashes, paraphrases=cfg.paraphrases)
     val = PolicyClips(clips_split(params, "validation"), features_dir(params, "validation"),
                       text, model.needs(), hashes=hashes, limit=cfg.eval_clips)
-    targets = clip_targets(train.clips) if cfg.commanded_pose else None
+    targets = clip_targets(train.clips) if "target_obs" in model.needs() else None
     fixtures = None
     if train.fixtures is not None:  # policy.scene_layout: those of the clips' current frames
         rows = train.clips.index["clip_frame_rows"][train.clips.clips, 0]

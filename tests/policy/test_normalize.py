@@ -74,12 +74,12 @@ def test_clip_statistics(tiny_clips: Path) -> None:
 
     ds = ClipDataset(tiny_clips / "smoke" / "training")
     actions, robot_obs, scene_obs = clip_statistics(ds)
-    assert actions.shape == (len(ds) * ds.chunk, 7) and robot_obs.shape == (len(ds), 15)
+    assert actions.shape == (len(ds), ds.chunk, 7) and robot_obs.shape == (len(ds), 15)
     assert scene_obs.shape == (len(ds), 24)
     assert torch.equal(scene_obs[0], torch.from_numpy(
         ds.index["scene_obs"][ds.index["clip_frame_rows"][ds.clips[0], 0]]))
     assert torch.equal(robot_obs[0], ds[0]["robot_obs"])
-    assert torch.equal(actions[:ds.chunk], ds[0]["actions"])
+    assert torch.equal(actions[0], ds[0]["actions"])
     n = Normalizer(7).fit(actions)
     assert n.normalize(actions).abs().max() <= 1.0 + 1e-6
 

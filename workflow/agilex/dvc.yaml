@@ -31,6 +31,7 @@ stages:
     - mowm/data/calvin.py
     - mowm/data/agilex.py
     - mowm/data/formats.py
+    - mowm/data/idle.py
     - mowm/data/safe_npy.py
     params:
     - params.yaml:
@@ -236,6 +237,7 @@ stages:
       - data/features/agilex
       - data/text/agilex/text_embeddings.npz
       - mowm/policy/__init__.py
+      - mowm/policy/action_space.py
       - mowm/policy/blocks.py
       - mowm/policy/data.py
       - mowm/policy/denoisers.py

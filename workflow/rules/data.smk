@@ -35,6 +35,7 @@ rule preprocess_clips:
             "mowm/data/calvin.py",
             "mowm/data/agilex.py",
             "mowm/data/formats.py",
+            "mowm/data/idle.py",
             "mowm/data/safe_npy.py",
         ],
     output:

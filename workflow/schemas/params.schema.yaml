@@ -100,6 +100,8 @@ properties:
       image_size: {type: integer, minimum: 16, maximum: 512}
       chunk: {type: [integer, "null"], minimum: 1}
       episode_end: {type: string, enum: [drop, hold]}
+      idle: {type: string, enum: [keep, drop]}
+      idle_eps: {type: number, exclusiveMinimum: 0}
   tracking:
     type: object
     additionalProperties: false
@@ -244,6 +246,7 @@ properties:
       scene_yaw: {type: boolean}
       commanded_pose: {type: boolean}
       scene_layout: {type: boolean}
+      action_space: {type: string, enum: [relative, pose]}
       robot_state: {type: string, enum: [full, tcp]}
       instruction_snap: {type: boolean}
       ffn_mult: {type: number, exclusiveMinimum: 0}
