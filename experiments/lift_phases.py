@@ -2,7 +2,8 @@
 
 For ``lift_<colour>_block_table`` from ``--trials`` fresh valid states per colour and scene
 (the robot at its neutral pose, as ``mowm eval-tasks`` starts), the trained policy runs with
-the task's first training phrase (``--phrase eval``: the evaluation phrase) for ``--ep-len``
+the task's first training phrase (``--phrase train<k>``: the k-th, ``eval``: the evaluation
+phrase) for ``--ep-len``
 steps; ``--expert`` runs the scripted expert from the same states instead. Per trial: the
 closest the TCP came to the named block in xy, the lowest height above it while within 2 cm
 in xy, whether the gripper closed there, whether the block was held (both fingers touch it),
@@ -31,7 +32,8 @@ def main() -> None:
     p.add_argument("--scenes", nargs="*", default=["A", "B", "C"])
     p.add_argument("--trials", type=int, default=4, help="per colour and scene")
     p.add_argument("--ep-len", type=int, default=270)
-    p.add_argument("--phrase", choices=["train", "eval"], default="train")
+    p.add_argument("--phrase", default="train", help="train (the first training phrase), "
+                   "train<k> (the k-th), or eval (the held-out evaluation phrase)")
     p.add_argument("--expert", action="store_true")
     p.add_argument("--tag", default="")
     p.add_argument("--out", type=Path)
@@ -60,8 +62,8 @@ def main() -> None:
             task = f"lift_{colour}_block_table"
             block = f"{colour}_block"
             states = [s for s in valid_initial_states() if s[block] == "table"]
-            phrase = (TRAIN_ANNOTATIONS[task][0] if args.phrase == "train"
-                      else EVAL_ANNOTATIONS[task])
+            phrase = (EVAL_ANNOTATIONS[task] if args.phrase == "eval"
+                      else TRAIN_ANNOTATIONS[task][int(args.phrase[5:] or 0)])
             for trial in range(args.trials):
                 s = states[int(rng.integers(len(states)))]
                 obs = env.reset(scene_obs=scene_obs_for_state(s, env.layout, rng))
@@ -70,6 +72,7 @@ def main() -> None:
                     planner.reset()
                 start, ok = env.get_info(), False
                 min_xy, min_h, closed_near, held = 9.0, 9.0, False, False
+                lowest, block0 = None, np.array(obs["scene_obs"][SCENE_SLICE[colour]])
                 for _ in range(args.ep_len):
                     if plan is not None:
                         try:
@@ -83,6 +86,8 @@ def main() -> None:
                     b = obs["scene_obs"][SCENE_SLICE[colour]]
                     xy = float(np.linalg.norm(tcp[:2] - b[:2]))
                     min_xy = min(min_xy, xy)
+                    if lowest is None or tcp[2] < lowest[2]:
+                        lowest = tcp.copy()
                     if xy < 0.02:
                         min_h = min(min_h, float(tcp[2] - b[2]))
                         closed_near |= bool(a[6] < 0) and tcp[2] - b[2] < 0.03
@@ -94,6 +99,8 @@ def main() -> None:
                              "phrase": args.phrase, "scene": scene, "task": task,
                              "trial": trial, "min_xy": round(min_xy, 4),
                              "min_height_within_2cm": round(min_h, 4),
+                             "block_xy": np.round(block0[:2], 4).tolist(),
+                             "lowest_tcp": np.round(lowest, 4).tolist(),
                              "closed_near": bool(closed_near), "held": bool(held), "success": bool(ok)})
                 print(json.dumps(rows[-1]), flush=True)
         env.close()
@@ -108,6 +115,11 @@ def main() -> None:
           f"{rate(lambda r: r['closed_near'])}; held: {rate(lambda r: r['held'])}; success: "
           f"{rate(lambda r: r['success'])}; median min xy "
           f"{np.median([r['min_xy'] for r in rows]) * 100:.1f} cm")
+    b = np.array([r["block_xy"] for r in rows])
+    t = np.array([r["lowest_tcp"][:2] for r in rows])
+    corr = [float(np.corrcoef(b[:, i], t[:, i])[0, 1]) for i in (0, 1)]
+    print(f"the TCP's lowest point against the block: corr x {corr[0]:.2f}, y {corr[1]:.2f}; "
+          f"median xy error there {np.median(np.linalg.norm(b - t, axis=1)) * 100:.1f} cm")
     if args.out:
         with args.out.open("a") as f:
             for r in rows:

@@ -105,6 +105,10 @@ ARMS: dict[str, str] = {
     # session 15: the head denoises TCP poses (position control), mowm.policy.action_space
     "b256_lr1e-3_1500_pose": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                              "action_space: pose",
+    # session 15: every training phrase of the clip's task at every draw, with objects + cmd
+    "b256_lr1e-3_1500_obj_cmd_para": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                                     "scene_tokens: objects, commanded_pose: true, "
+                                     "paraphrases: true",
 }
 FIT_CLIPS = 256
 
