@@ -101,7 +101,8 @@ def main() -> None:
                              "min_height_within_2cm": round(min_h, 4),
                              "block_xy": np.round(block0[:2], 4).tolist(),
                              "lowest_tcp": np.round(lowest, 4).tolist(),
-                             "closed_near": bool(closed_near), "held": bool(held), "success": bool(ok)})
+                             "closed_near": bool(closed_near), "held": bool(held),
+                             "success": bool(ok)})
                 print(json.dumps(rows[-1]), flush=True)
         env.close()
     n = len(rows)
