@@ -1,12 +1,10 @@
-"""How much of the scripted demonstrations is idle: actions that leave the controller's target
-where it is (|rel_actions[:6]| below ``--eps``) with the gripper command unchanged.
+"""How much of the scripted demonstrations is idle, and where the long waits are.
 
-The expert (mowm.sim.skills) waits with zero arm actions while the measured TCP catches up
-with a target already at its waypoint (``move``'s settle), while the fingers close or open
-(``hold``) and while a block comes to rest (``wait_still``). robot_obs holds no velocity and
-not the target, so a policy at such a state sees the demonstrations answer "do nothing" and
-can stall there. This prints the idle fraction, its run lengths, and how far the measured TCP
-still moves during idle frames (the settle part):
+Two counts per split: steps whose action leaves the controller's target where it is
+(|rel_actions[:6]| below ``--eps``, gripper command unchanged), and of those the ones with the
+fingers at rest too (:func:`mowm.data.idle.idle_mask`, what ``clips.idle: drop`` removes).
+Then the run lengths, and per task the annotated windows that hold a run of at least
+``--long`` idle steps (the expert's blocked ``move`` waits out ``max_steps`` + ``settle``):
 
     python experiments/idle_actions.py --data data/calvin_sim --split training
 """
@@ -14,10 +12,24 @@ still moves during idle frames (the settle part):
 from __future__ import annotations
 
 import argparse
+import collections
 
 import numpy as np
 
 from mowm.data.calvin import open_split
+from mowm.data.idle import idle_mask
+
+
+def runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """(length, last index) of every run of True in ``flags``."""
+    out, n = [], 0
+    for i, f in enumerate(np.r_[flags, False]):
+        if f:
+            n += 1
+        elif n:
+            out.append((n, i - 1))
+            n = 0
+    return out
 
 
 def main() -> None:
@@ -25,39 +37,44 @@ def main() -> None:
     ap.add_argument("--data", default="data/calvin_sim")
     ap.add_argument("--split", default="training")
     ap.add_argument("--eps", type=float, default=0.02, help="max |rel action| of an idle step")
+    ap.add_argument("--long", type=int, default=30, help="a long wait: at least this many steps")
     args = ap.parse_args()
     split = open_split(args.data, args.split)
-    idle_runs: list[int] = []
-    n_idle = n_all = 0
-    moving = []
+    windows = np.asarray(split.lang["info"]["indx"]).reshape(-1, 2)
+    tasks = list(split.lang["language"]["task"])
+    n_all = n_still = n_rest = 0
+    lengths: list[int] = []
+    long_windows: dict[str, set[int]] = collections.defaultdict(set)
+    long_frames: collections.Counter[str] = collections.Counter()
     for s, e in split.ep_start_end_ids:
         fr = split.frames(int(s), int(e), keys=["rel_actions", "robot_obs"])
-        rel, obs = fr["rel_actions"], fr["robot_obs"]
-        grip_same = np.r_[False, rel[1:, 6] == rel[:-1, 6]]
-        idle = (np.abs(rel[:, :6]).max(axis=1) < args.eps) & grip_same
-        n_idle += int(idle.sum())
-        n_all += len(idle)
-        tcp_step = np.r_[np.linalg.norm(np.diff(obs[:, :3], axis=0), axis=1), 0.0]
-        moving.extend(tcp_step[idle].tolist())
-        run = 0
-        for flag in idle:
-            if flag:
-                run += 1
-            elif run:
-                idle_runs.append(run)
-                run = 0
-        if run:
-            idle_runs.append(run)
-    runs = np.array(idle_runs)
-    mv = np.array(moving)
-    print(f"{args.data} {args.split}: {n_all} frames, idle {n_idle} ({100 * n_idle / n_all:.1f} %)"
-          f" at eps {args.eps}")
-    print(f"idle runs: {len(runs)}, length median {np.median(runs):.0f}, p90 "
-          f"{np.percentile(runs, 90):.0f}, max {runs.max()}; frames in runs >= 8: "
-          f"{runs[runs >= 8].sum()}")
-    print(f"measured TCP motion during idle frames (mm/step): median {1e3 * np.median(mv):.2f}, "
-          f"p90 {1e3 * np.percentile(mv, 90):.2f}; idle frames with TCP moving > 1 mm/step: "
-          f"{100 * (mv > 1e-3).mean():.1f} %")
+        rel = fr["rel_actions"]
+        still = np.r_[False, (np.abs(rel[1:, :6]).max(axis=1) < args.eps)
+                      & (rel[1:, 6] == rel[:-1, 6])]
+        rest = idle_mask(rel, fr["robot_obs"], split.layout, args.eps)
+        n_all, n_still, n_rest = n_all + len(rel), n_still + int(still.sum()), \
+            n_rest + int(rest.sum())
+        for length, last in runs(rest):
+            lengths.append(length)
+            if length >= args.long:
+                fid = int(s) + last
+                inside = np.flatnonzero((windows[:, 0] <= fid) & (fid <= windows[:, 1]))
+                name = tasks[inside[0]] if len(inside) else "outside any window"
+                long_windows[name].update(inside.tolist() or [-1])
+                long_frames[name] += length
+    lens = np.array(lengths)
+    print(f"{args.data} {args.split}: {n_all} frames; target unchanged {n_still} "
+          f"({100 * n_still / n_all:.1f} %), and the fingers at rest {n_rest} "
+          f"({100 * n_rest / n_all:.1f} %) at eps {args.eps}")
+    print(f"idle runs (fingers at rest): {len(lens)}, length median {np.median(lens):.0f}, p90 "
+          f"{np.percentile(lens, 90):.0f}, max {lens.max()}")
+    per_task = collections.Counter(tasks)
+    for name, frames in long_frames.most_common():
+        if name not in per_task:
+            print(f"  {name}: {frames} frames in runs of >= {args.long} idle steps")
+            continue
+        print(f"  {name}: {len(long_windows[name])} of {per_task.get(name, 0)} windows hold a run"
+              f" of >= {args.long} idle steps ({frames} frames)")
 
 
 if __name__ == "__main__":
