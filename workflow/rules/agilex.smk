@@ -43,7 +43,8 @@ rule eval_agilex:
         f"benchmarks/eval_agilex/{PROFILE}_{{variant}}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: 1
+    threads: THREADS  # the torch threads the command pins (base.threads), not 1: scheduled as 1
+    # it ran beside two 1-thread trainings on 2 cores
     shell:
         "mowm eval-agilex --variant {wildcards.variant} --no-progress --out {output}"
         " {params.params} > {log} 2>&1"
