@@ -13,6 +13,9 @@ from pathlib import Path
 
 from snakemake.utils import min_version, validate
 
+import mowm.paths as layout
+from mowm.config import load_params
+
 min_version("9.0")
 
 
@@ -45,10 +48,27 @@ PARAMS_FILES = list(
         ]
     )
 )
-PARAMS = " ".join(f"--params {shlex.quote(p)}" for p in PARAMS_FILES)
-PROFILE = config["base"]["profile"]
+
+
+class ParamsArgs:
+    """The ``--params`` arguments every rule's command gets (``{params.params}``). Not a str on
+    purpose: Snakemake's params rerun trigger leaves out values it cannot serialise, so which
+    files hold the values is no trigger; what reruns a job is its ``values`` param (the keys
+    its stage reads). Adding an overlay file reruns only the jobs whose values it changes."""
+
+    def __init__(self, files):
+        self.text = " ".join(f"--params {shlex.quote(p)}" for p in files)
+
+    def __str__(self):
+        return self.text
+
+
+PARAMS = ParamsArgs(PARAMS_FILES)
+# the Params every mowm command builds from the same files: the rules' paths are mowm.paths'
+P = load_params(*PARAMS_FILES)
+PROFILE = P.base.profile
 # results of an overlay profile live apart, so a smoke run never replaces the default's
-RESULTS = "results" if PROFILE == "default" else f"results/{PROFILE}"
+RESULTS = str(layout.results_root(P))
 
 
 wildcard_constraints:
@@ -71,7 +91,7 @@ if config["data"]["format"] == "agilex":  # the dual-arm branch: Table 3
     rule all:
         input:
             config["data"]["root"],
-            f"{config['clips']['root']}/{PROFILE}",
+            CLIPS,
             LATENT_DECODER,
             PIXEL_VIZ,
             rules.render_table3.output.table3,
@@ -82,11 +102,11 @@ else:
     rule all:
         input:
             config["data"]["root"],
-            f"{config['clips']['root']}/{PROFILE}",
-            f"{RESULTS}/eval/expert_{config['eval']['scene']}/results.json",
+            CLIPS,
+            rules.eval_expert.output.summary.format(scene=EVAL_SCENE),
             LATENT_DECODER,
             PIXEL_VIZ,
-            expand(f"{RESULTS}/eval/mowm_{{variant}}_{EVAL_SCENE}", variant=VARIANTS),
+            expand(rules.rollout_policy.output[0], variant=VARIANTS),
             rules.render_report.output.table1,
             rules.render_report.output.table2,
         default_target: True

@@ -149,8 +149,8 @@ from mowm.encoders.text import load_text_embeddings
 from mowm.paths import clips_split, text_file
 from mowm.policy import load_policy
 from mowm.policy.data import PolicyClips
-from mowm.policy.features import features_dir
-from mowm.policy.train import evaluate
+from mowm.paths import features_dir
+from mowm.policy.train import action_error
 torch.set_num_threads(1)
 params = load_params("params.yaml", "overlay.yaml")
 m = load_policy("models/policy/" + params.base.profile + "/{variant}", "cpu")
@@ -160,7 +160,7 @@ for split in ("training", "validation"):
     ds = PolicyClips(clips_split(params, split), features_dir(params, split), text, m.needs())
     ii = np.random.default_rng(0).choice(len(ds), min({FIT_CLIPS}, len(ds)), replace=False)
     b = ds.__getitems__(sorted(int(i) for i in ii))
-    r = evaluate(m, b, params.policy.execute_steps)
+    r = action_error(m, b, params.policy.execute_steps)
     var = float(b["actions"][..., :6].var(0).mean())
     out[split] = {{"action_mse": r["action_mse"], "r2": 1 - r["action_mse"] / var,
                    "gripper_acc": r["gripper_acc"]}}

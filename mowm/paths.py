@@ -8,6 +8,7 @@ rerun it, and a killed run must find its checkpoints to resume.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from mowm.config import Params, TrainSection
@@ -15,12 +16,19 @@ from mowm.config import Params, TrainSection
 SPLITS = ("training", "validation")  # CALVIN's split names; validation is the unseen scene
 CHECKPOINTS = Path("checkpoints")
 RESULTS = Path("results")
+REPORTS = Path("reports")
+SEQUENCES = RESULTS / "sequences"  # the evaluation chains, shared by every profile
 POLICY_PREFIX = "mowm_"  # a trained variant V is the policy mowm_V (``mowm eval --policy``)
+
+
+def clips_dir(params: Params, root: str | os.PathLike[str] | None = None) -> Path:
+    """``<clips.root>/<profile>`` (or ``<root>/<profile>``): what ``preprocess`` writes."""
+    return Path(params.clips.root if root is None else root) / params.base.profile
 
 
 def clips_split(params: Params, split: str) -> Path:
     """``<clips.root>/<profile>/<split>``: what :class:`mowm.data.clips.ClipDataset` reads."""
-    return Path(params.clips.root) / params.base.profile / split
+    return clips_dir(params) / split
 
 
 def text_file(params: Params) -> Path:
@@ -35,6 +43,15 @@ def tokens_root(params: Params) -> Path:
 
 def tokens_split(params: Params, split: str) -> Path:
     return tokens_root(params) / split
+
+
+def features_root(params: Params) -> Path:
+    """``<features.root>/<profile>`` (``mowm cache-features``; one subdirectory per split)."""
+    return Path(params.features.root) / params.base.profile
+
+
+def features_dir(params: Params, split: str) -> Path:
+    return features_root(params) / split
 
 
 def model_dir(section: TrainSection, params: Params) -> Path:
@@ -60,11 +77,28 @@ def policy_dir(params: Params, variant: str) -> Path:
     return model_dir(params.policy, params) / variant
 
 
+def pixel_viz_dir(params: Params) -> Path:
+    """``<pixel_wm.viz_out>/<profile>``: the pixel world model's strips and metrics."""
+    return Path(params.pixel_wm.viz_out) / params.base.profile
+
+
 def results_root(params: Params) -> Path:
     """``results`` for the default profile, ``results/<profile>`` otherwise (the Snakefile's
     ``RESULTS``)."""
     profile = params.base.profile
     return RESULTS if profile == "default" else RESULTS / profile
+
+
+def sim_report_file(params: Params) -> Path:
+    """``<results>/sim_report.md``: the expert's success per task and scene
+    (``mowm sim report``; its rows beside it as ``.json``)."""
+    return results_root(params) / "sim_report.md"
+
+
+def report_dir(params: Params) -> Path:
+    """``reports`` for the default profile, ``reports/<profile>`` otherwise."""
+    profile = params.base.profile
+    return REPORTS if profile == "default" else REPORTS / profile
 
 
 def eval_dir(params: Params, policy: str, where: str) -> Path:
@@ -73,11 +107,19 @@ def eval_dir(params: Params, policy: str, where: str) -> Path:
     return results_root(params) / "eval" / f"{policy}_{where}"
 
 
+def agilex_eval_dir(params: Params, variant: str) -> Path:
+    """``<results>/eval_agilex/mowm_<variant>``: closed-loop success on the dual-arm table
+    (``mowm eval-agilex``)."""
+    return results_root(params) / "eval_agilex" / f"{POLICY_PREFIX}{variant}"
+
+
 def eval_tasks_dir(params: Params, policy: str) -> Path:
     """``<results>/eval_tasks/<policy>``: single-task success (``mowm eval-tasks``)."""
     return results_root(params) / "eval_tasks" / policy
 
 
-__all__ = ["CHECKPOINTS", "POLICY_PREFIX", "RESULTS", "SPLITS", "ckpt_dir", "clips_split",
-           "encoder_dir", "eval_dir", "eval_tasks_dir", "model_dir", "policy_dir",
-           "results_root", "text_file", "tokens_root", "tokens_split"]
+__all__ = ["CHECKPOINTS", "POLICY_PREFIX", "REPORTS", "RESULTS", "SEQUENCES", "SPLITS",
+           "agilex_eval_dir", "ckpt_dir", "clips_dir", "clips_split", "encoder_dir", "eval_dir",
+           "eval_tasks_dir", "features_dir", "features_root", "model_dir", "pixel_viz_dir",
+           "policy_dir", "report_dir", "results_root", "sim_report_file", "text_file",
+           "tokens_root", "tokens_split"]

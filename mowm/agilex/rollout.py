@@ -32,15 +32,11 @@ import numpy as np
 
 from mowm.config import Params
 from mowm.io import hold_lock
-from mowm.paths import POLICY_PREFIX, results_root
+from mowm.paths import POLICY_PREFIX, agilex_eval_dir
 
 EVAL_TAG = 2  # the rng tag of evaluation scenes (generation: 0 training, 1 validation)
 RESULTS = "results.jsonl"
 SUMMARY = "results.json"
-
-
-def out_dir(params: Params, variant: str) -> Path:
-    return results_root(params) / "eval_agilex" / f"{POLICY_PREFIX}{variant}"
 
 
 def _obs(obs: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -86,7 +82,7 @@ def evaluate_agilex(params: Params, variant: str, out: str | Path | None = None,
     from mowm.policy.features import model_hash
 
     cfg = params.agilex
-    out = Path(out) if out is not None else out_dir(params, variant)
+    out = Path(out) if out is not None else agilex_eval_dir(params, variant)
     header = {"kind": "header", "policy": f"{POLICY_PREFIX}{variant}",
               "model": model_hash(policy_dir(params, variant)),
               "settings": {"tasks": list(cfg.tasks), "seeds": list(cfg.eval_seeds),
@@ -175,4 +171,4 @@ def run(args: argparse.Namespace, params: Params) -> int:
     return 0
 
 
-__all__ = ["evaluate_agilex", "out_dir", "register", "run", "run_episode", "success_summary"]
+__all__ = ["evaluate_agilex", "register", "run", "run_episode", "success_summary"]

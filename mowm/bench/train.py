@@ -155,10 +155,9 @@ def pixel_step(params: Params) -> StageStep:
 
 def policy_step(params: Params, variant: str) -> StageStep:
     from mowm.encoders.text import load_text_embeddings
-    from mowm.paths import clips_split, text_file
+    from mowm.paths import clips_split, features_dir, text_file
     from mowm.policy import Policy
     from mowm.policy.data import PolicyClips
-    from mowm.policy.features import features_dir
 
     cfg, c = params.policy, params.clips
     n_s, bs = _grid(params) ** 2, cfg.batch_size

@@ -57,6 +57,7 @@ from mowm.config_sections import ParamsError
 from mowm.data.calvin import SPLITS, CalvinSplit, DatasetError, atomic_dir
 from mowm.data.formats import CALVIN_LAYOUT, FrameLayout, open_dataset_split
 from mowm.data.idle import active_frames
+from mowm.paths import clips_dir
 
 FORMAT = "mowm-clips/1"
 INDEX_FILE = "index.npz"
@@ -251,11 +252,6 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
     return meta
 
 
-def clips_dir(params: Params, root: str | os.PathLike[str] | None = None) -> Path:
-    """``<clips.root>/<base.profile>`` (or ``<root>/<base.profile>``)."""
-    return Path(params.clips.root if root is None else root) / params.base.profile
-
-
 def preprocess(params: Params, *, source: str | None = None, out: str | None = None,
                progress: bool = True) -> dict[str, Any]:
     """Build the clips of every split of ``source`` (default ``data.root``) atomically."""
@@ -358,5 +354,5 @@ class ClipDataset(LazyFrames, Dataset):
         }
 
 
-__all__ = ["ClipDataset", "ClipPlan", "LazyFrames", "build_split", "clips_dir", "clips_layout",
+__all__ = ["ClipDataset", "ClipPlan", "LazyFrames", "build_split", "clips_layout",
            "load_index", "plan_clips", "preprocess", "resize_image", "save_npz"]

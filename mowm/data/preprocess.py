@@ -25,7 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace, params: Params) -> int:
     """CLI entry: build the clips of both splits and print their counts; 0 on success."""
-    from mowm.data.clips import clips_dir, preprocess
+    from mowm.data.clips import preprocess
+    from mowm.paths import clips_dir
 
     summary = preprocess(params, source=args.root, out=args.out, progress=not args.no_progress)
     c = params.clips

@@ -15,12 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from mowm.paths import SEQUENCES
 from mowm.sim.scenes import Layout
 from mowm.sim.sequence_files import load_sequences, save_sequences
 from mowm.sim.sequences import sample_sequences
 from mowm.sim.states import scene_obs_for_state
 
-SEQUENCES_DIR = Path("results") / "sequences"
+SEQUENCES_DIR = SEQUENCES  # mowm.paths
 DEFAULT_CHAIN_LENGTH = 5
 
 Chain = tuple[dict[str, Any], tuple[str, ...]]

@@ -52,10 +52,6 @@ def model_hash(path: str | Path) -> str:
     return h.hexdigest()[:16]
 
 
-def features_dir(params: Params, split: str) -> Path:
-    return Path(params.features.root) / params.base.profile / split
-
-
 class WorldModels:
     """The frozen world models of stage 2 (only the streams in ``streams`` are loaded)."""
 
@@ -144,10 +140,10 @@ def cache_features(params: Params, *, progress: bool = True) -> dict[str, Any]:
 
     from mowm.data.clips import ClipDataset
     from mowm.io import atomic_dir
-    from mowm.paths import SPLITS, clips_split
+    from mowm.paths import SPLITS, clips_split, features_root
 
     wm = WorldModels(params)
-    root = Path(params.features.root) / params.base.profile
+    root = features_root(params)
     summary: dict[str, Any] = {"hashes": wm.hashes, "splits": {}}
     bs = params.features.batch_size
     with atomic_dir(root, overwrite=True) as tmp:
@@ -194,4 +190,4 @@ def run(args: argparse.Namespace, params: Params) -> int:
 
 
 __all__ = ["FORMAT", "STREAMS", "FeatureCache", "WorldModels", "cache_features",
-           "features_dir", "model_hash", "register", "run"]
+           "model_hash", "register", "run"]

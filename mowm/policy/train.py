@@ -27,7 +27,7 @@ EVAL_SEED = 4321
 
 
 @torch.no_grad()
-def evaluate(model: Any, batch: dict[str, torch.Tensor], execute: int) -> dict[str, float]:
+def action_error(model: Any, batch: dict[str, torch.Tensor], execute: int) -> dict[str, float]:
     """Action errors of seeded samples on ``batch`` (raw action units)."""
     was = model.training
     model.eval()
@@ -49,10 +49,10 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     from mowm.data.clips import clips_layout
     from mowm.encoders.text import load_text_embeddings
     from mowm.io import atomic_dir
-    from mowm.paths import ckpt_dir, clips_split, model_dir, text_file
+    from mowm.paths import ckpt_dir, clips_split, features_dir, model_dir, text_file
     from mowm.policy import Policy, save_policy
     from mowm.policy.data import PolicyClips, collate_batch
-    from mowm.policy.features import FeatureCache, features_dir
+    from mowm.policy.features import FeatureCache
     from mowm.policy.fusion import FUSIONS, check_variants
     from mowm.policy.normalize import clip_statistics, clip_targets
     from mowm.tracking import record_model
@@ -97,7 +97,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     model.fit_statistics(*clip_statistics(train.clips), target_obs=targets, fixtures=fixtures)
     val_batch = val.batch()
     n_params = sum(p.numel() for p in model.parameters())
-    ev = LastEval(lambda m: evaluate(m, val_batch, cfg.execute_steps))
+    ev = LastEval(lambda m: action_error(m, val_batch, cfg.execute_steps))
 
     def loss_fn(m: torch.nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         return m(batch)
@@ -147,4 +147,4 @@ def run(args: argparse.Namespace, params: Params) -> int:
     return 0
 
 
-__all__ = ["evaluate", "register", "run", "train_policy"]
+__all__ = ["action_error", "register", "run", "train_policy"]

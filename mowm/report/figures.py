@@ -94,12 +94,13 @@ def plot_losses(histories: Mapping[str, Sequence[tuple[int, float]]],
 
 def strip_sources(params: Params) -> list[tuple[Path, str, str]]:
     """``(source, name under figures/, caption)`` of every strip that exists."""
-    profile = params.base.profile
+    from mowm.paths import model_dir, pixel_viz_dir
+
     found = []
-    for src in sorted((Path(params.pixel_wm.viz_out) / profile).glob("clip_*.png")):
+    for src in sorted(pixel_viz_dir(params).glob("clip_*.png")):
         found.append((src, f"pixel_wm_{src.name}",
                       f"Pixel world model G (eq. 1), {src.stem}: copied from {src}."))
-    latent = Path(params.latent_decoder.out) / profile / "strip.png"
+    latent = model_dir(params.latent_decoder, params) / "strip.png"
     if latent.is_file():
         found.append((latent, LATENT_STRIP,
                       f"Latent world model, decoded tokens (paper 4.3): copied from {latent}."))

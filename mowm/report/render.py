@@ -19,19 +19,13 @@ from pathlib import Path
 from typing import Any
 
 from mowm.config import Params
+from mowm.paths import report_dir
 
-REPORTS = Path("reports")
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 PAGES = ("table1.md", "table2.md", "tasks.md", "index.md")
 SUMMARY = "summary.json"
 FIGURES = "figures"
 FILE_MODE = 0o644
-
-
-def report_dir(params: Params) -> Path:
-    """``reports`` for the default profile, ``reports/<profile>`` otherwise."""
-    profile = params.base.profile
-    return REPORTS if profile == "default" else REPORTS / profile
 
 
 def fmt_stat(stat: Any, digits: int = 3) -> str:
@@ -220,5 +214,5 @@ def run(args: argparse.Namespace, params: Params) -> int:
     return 0
 
 
-__all__ = ["FIGURES", "PAGES", "REPORTS", "build_context", "environment", "fmt_stat",
-           "make_figures", "register", "render_report", "report_dir", "run"]
+__all__ = ["FIGURES", "PAGES", "build_context", "environment", "fmt_stat",
+           "make_figures", "register", "render_report", "run"]

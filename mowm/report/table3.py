@@ -40,8 +40,7 @@ def closed_loop(params: Params) -> bool:
 def collect(params: Params) -> list[dict[str, Any]]:
     """One row per ``policy.variants`` entry (``state`` is not trained on AgileX clips)."""
     from mowm.agilex.rollout import SUMMARY as EVAL_SUMMARY
-    from mowm.agilex.rollout import out_dir
-    from mowm.paths import policy_dir
+    from mowm.paths import agilex_eval_dir, policy_dir
     from mowm.policy.fusion import FUSIONS
     from mowm.report.collect import LABELS, TABLE1_ORDER
 
@@ -54,7 +53,8 @@ def collect(params: Params) -> list[dict[str, Any]]:
                "action_mse_first": m["action_mse_first"], "steps": m["step"], "success": None,
                "success_std": None, "per_task": {}, "seeds": [], "episodes": 0, "machine": None}
         if closed_loop(params):
-            e = _read(out_dir(params, v) / EVAL_SUMMARY, f"`mowm eval-agilex --variant {v}`")
+            e = _read(agilex_eval_dir(params, v) / EVAL_SUMMARY,
+                      f"`mowm eval-agilex --variant {v}`")
             row.update(success=e["success"], success_std=e["success_seed_std"],
                        per_task=e["per_task"], seeds=[s["seed"] for s in e["seeds"]],
                        episodes=e["episodes"], machine=e.get("machine"))
@@ -65,8 +65,9 @@ def collect(params: Params) -> list[dict[str, Any]]:
 def render_table3(params: Params, out: Path | None = None) -> dict[str, Any]:
     """Write ``table3.md`` and ``summary.json`` into ``out`` (default the profile's report
     folder); returns ``{"out", "rows"}``."""
+    from mowm.paths import report_dir
     from mowm.report.collect import git_commit
-    from mowm.report.render import environment, report_dir
+    from mowm.report.render import environment
 
     out = out if out is not None else report_dir(params)
     rows = collect(params)

@@ -23,6 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mowm.config import Params
+from mowm.paths import sim_report_file
 from mowm.sim.sequences import feasible_tasks, next_states, valid_initial_states
 from mowm.sim.task_specs import TASK_NAMES
 from mowm.sim.tasks import Tasks
@@ -153,7 +154,7 @@ def run(args: argparse.Namespace, params: Params) -> int:
         raise ValueError(f"--tasks: unknown task(s) {', '.join(unknown)}")
     rows = sim_report(params, scenes, tasks, args.starts, args.workers)
     table = render_table(rows)
-    out = Path(args.out)
+    out = Path(args.out) if args.out else sim_report_file(params)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp")
     tmp.write_text(f"# Expert success per task and scene\n\n{table}\n\n"
@@ -177,5 +178,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--tasks", help="comma-separated task names (default: all 34)")
     r.add_argument("--starts", type=int, help="starts per task and scene")
     r.add_argument("--workers", type=int)
-    r.add_argument("--out", default="results/sim_report.md")
+    r.add_argument("--out", help="table path; its rows go beside it as .json (default: "
+                                 "results/[<profile>/]sim_report.md)")
     r.set_defaults(func=run)

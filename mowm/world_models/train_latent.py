@@ -34,17 +34,17 @@ METRICS_FILE = "metrics.json"  # = mowm.train.stage.METRICS_FILE
 EVAL_BATCH = 64
 
 
-def evaluate(model: Any, batch: dict[str, torch.Tensor], batch_size: int = EVAL_BATCH
+def rollout_error(model: Any, batch: dict[str, torch.Tensor], batch_size: int = EVAL_BATCH
              ) -> dict[str, float]:
     """Teacher-forced eq. 2 L1, rollout L1 (overall and per step) and copy-last L1 over the
     clips of ``batch`` (``states`` [N, T+1, N_s, D], ``text``, ``text_mask``)."""
     import torch
 
     with torch.no_grad():
-        return _evaluate(model, batch, batch_size)
+        return _rollout_error(model, batch, batch_size)
 
 
-def _evaluate(model: Any, batch: dict[str, torch.Tensor], batch_size: int) -> dict[str, float]:
+def _rollout_error(model: Any, batch: dict[str, torch.Tensor], batch_size: int) -> dict[str, float]:
     tf = roll = copy = 0.0
     roll_t: torch.Tensor | None = None
     with eval_mode(model):
@@ -119,7 +119,7 @@ def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool 
               "model": {**model.config_dict(), "parameters": n_params,
                         "train_clips": len(train), "val_clips": len(val)}}
     result, metrics = fit_model_dir(params, cfg, model, train, make_loss(), final, stage=STAGE,
-                                    evaluate=lambda m: evaluate(m, val_batch), extra=extra,
+                                    evaluate=lambda m: rollout_error(m, val_batch), extra=extra,
                                     logged=logged, track=track, progress=progress)
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
             "train_clips": len(train), "val_clips": len(val),
@@ -148,5 +148,5 @@ def run(args: argparse.Namespace, params: Params) -> int:
     return 0
 
 
-__all__ = ["METRICS_FILE", "STAGE", "evaluate", "make_loss", "register", "run",
+__all__ = ["METRICS_FILE", "STAGE", "make_loss", "register", "rollout_error", "run",
            "train_latent_wm"]

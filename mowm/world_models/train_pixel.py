@@ -45,7 +45,7 @@ RESUME_FREE = ("out", "eval_every", "eval_clips", "strip_clips", "sample_clips",
 
 
 @torch.no_grad()
-def evaluate(model: Any, batch: dict[str, torch.Tensor], batch_size: int = EVAL_BATCH,
+def one_step_error(model: Any, batch: dict[str, torch.Tensor], batch_size: int = EVAL_BATCH,
              seed: int = EVAL_SEED) -> dict[str, float]:
     """One-step MSE (overall and per future step), copy-first MSE and eq. 1 loss over the clips
     of ``batch`` (``frames`` [N, T+1, 3, H, W], ``text``, ``text_mask``), seeded noise."""
@@ -121,7 +121,7 @@ def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
                         "latent": model.codec.kind, "train_clips": len(train),
                         "val_clips": len(val)}}
     result, metrics = fit_model_dir(params, cfg, model, train, make_loss(), final, stage=STAGE,
-                                    evaluate=lambda m: evaluate(m, val_batch), extra=extra,
+                                    evaluate=lambda m: one_step_error(m, val_batch), extra=extra,
                                     logged=logged, identity=model_spec(model), track=track,
                                     progress=progress)
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
@@ -147,5 +147,5 @@ def run(args: argparse.Namespace, params: Params) -> int:
     return 0
 
 
-__all__ = ["METRICS_FILE", "RESUME_FREE", "STAGE", "evaluate",
-           "make_loss", "model_spec", "register", "run", "train_pixel_wm"]
+__all__ = ["METRICS_FILE", "RESUME_FREE", "STAGE",
+           "make_loss", "model_spec", "one_step_error", "register", "run", "train_pixel_wm"]

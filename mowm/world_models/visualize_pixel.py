@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
 from mowm.config import Params
+from mowm.paths import pixel_viz_dir
 
 STAGE = "visualize_pixel_wm"
 METRICS_FILE = "metrics.json"
@@ -100,7 +100,7 @@ def visualize_pixel_wm(params: Params, *, track: bool = True, progress: bool = T
                "sampled_gain": 1 - ms / copy if copy > 0 else 0.0,
                "sample_steps": cfg.sample_steps, "onestep_seconds": t2 - t1,
                "sampled_seconds": t3 - t2}
-    out = Path(cfg.viz_out) / params.base.profile
+    out = pixel_viz_dir(params)
     scale = max(1, min(4, 128 // clips.image_size))
     with atomic_dir(out, overwrite=True) as tmp:
         for k in range(min(cfg.strip_clips, len(frames))):

@@ -54,8 +54,8 @@ def stage2(tmp_path_factory: pytest.TempPathFactory, tiny_clips: Path) -> Params
 
 def test_cached_features_equal_online_features(stage2: Params) -> None:
     from mowm.data.clips import ClipDataset
-    from mowm.paths import clips_split
-    from mowm.policy.features import FeatureCache, WorldModels, cache_features, features_dir
+    from mowm.paths import clips_split, features_dir
+    from mowm.policy.features import FeatureCache, WorldModels, cache_features
 
     summary = cache_features(stage2, progress=False)
     wm = WorldModels(stage2)
@@ -81,7 +81,8 @@ def test_train_policy_then_plan_in_the_play_table(stage2: Params, variant: str,
                                                   monkeypatch, tmp_path) -> None:
     from mowm.eval.policy import POLICIES, load_policies
     from mowm.eval.worker import make_env
-    from mowm.policy.features import cache_features, features_dir
+    from mowm.paths import features_dir
+    from mowm.policy.features import cache_features
     from mowm.policy.train import train_policy
     from mowm.sim.language import EVAL_ANNOTATIONS
 
@@ -196,7 +197,8 @@ def test_cli_trains_on_policy_threads_whatever_the_engine_gives(stage2: Params, 
     from mlflow import MlflowClient
     from safetensors.torch import load_file
 
-    from mowm.policy.features import cache_features, features_dir
+    from mowm.paths import features_dir
+    from mowm.policy.features import cache_features
     from mowm.policy.train import train_policy
 
     if not (features_dir(stage2, "training") / "meta.json").is_file():

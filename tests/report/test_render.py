@@ -3,27 +3,18 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
 from mowm.cli import main
 from mowm.config import Params
 from mowm.report.collect import Stat
-from mowm.report.render import fmt_stat, render_report, report_dir
+from mowm.report.render import fmt_stat, render_report
 
 
 def test_fmt_stat() -> None:
     assert fmt_stat(Stat(0.5)) == "0.500"
     assert fmt_stat(Stat(4.1, 0.051), 2) == "4.10 ± 0.05"
-
-
-def test_report_dir(params: Params) -> None:
-    import dataclasses
-
-    assert report_dir(params) == Path("reports")
-    smoke = dataclasses.replace(params, base=dataclasses.replace(params.base, profile="smoke"))
-    assert report_dir(smoke) == Path("reports/smoke")
 
 
 def test_render(project, params: Params) -> None:  # noqa: ANN001

@@ -33,7 +33,7 @@ rule eval_agilex:
         policy=f"{POLICY}/{{variant}}",
         code=AGILEX_CODE + ["mowm/policy/planner.py"],
     output:
-        directory(f"{RESULTS}/eval_agilex/mowm_{{variant}}"),
+        directory(str(layout.agilex_eval_dir(P, "{variant}"))),
     params:
         params=PARAMS,
         values=param_values("eval_agilex", AGILEX_STAGE_PARAMS),

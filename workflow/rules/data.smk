@@ -39,7 +39,7 @@ rule preprocess_clips:
             "mowm/data/safe_npy.py",
         ],
     output:
-        directory(f"{config['clips']['root']}/{PROFILE}"),
+        directory(str(layout.clips_dir(P))),
     params:
         params=PARAMS,
         values=param_values("preprocess_clips"),

@@ -2,12 +2,12 @@
 # the JEPA objective in the default and smoke profiles; a frozen local checkpoint in the paper
 # profile) and the frozen tokens of every clip frame.
 
-CLIPS = f"{config['clips']['root']}/{PROFILE}"
-TEXT = f"{config['text']['root']}/{PROFILE}/text_embeddings.npz"
-TOKENS = f"{config['tokens']['root']}/{PROFILE}"
-ENCODER_MODEL = f"{config['pretrain_encoder']['out']}/{PROFILE}"
+CLIPS = str(layout.clips_dir(P))
+TEXT = str(layout.text_file(P))
+TOKENS = str(layout.tokens_root(P))
+ENCODER_MODEL = str(layout.model_dir(P.pretrain_encoder, P))
 # the directory cache_tokens loads with from_pretrained
-ENCODER = config["encoder"]["pretrained"] or f"{ENCODER_MODEL}/encoder"
+ENCODER = str(layout.encoder_dir(P))
 
 
 rule embed_text:

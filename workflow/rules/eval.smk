@@ -2,18 +2,19 @@
 # success per task and scene. Neither reads the dataset: the expert acts on the simulator state.
 
 EVAL_CODE = sorted(glob("mowm/eval/*.py") + glob("mowm/sim/*.py"))
+EXPERT_EVAL = str(layout.eval_dir(P, "expert", "{scene}"))
 
 
 rule eval_expert:
     input:
         code=EVAL_CODE,
     output:
-        summary=f"{RESULTS}/eval/expert_{{scene}}/results.json",
-        chains=f"{RESULTS}/eval/expert_{{scene}}/results.jsonl",
+        summary=f"{EXPERT_EVAL}/results.json",
+        chains=f"{EXPERT_EVAL}/results.jsonl",
     params:
         params=PARAMS,
         values=param_values("eval_expert"),
-        out=lambda wc: f"{RESULTS}/eval/expert_{wc.scene}",
+        out=lambda wc: str(layout.eval_dir(P, "expert", wc.scene)),
     log:
         f"logs/eval_expert/{PROFILE}_{{scene}}.log",
     benchmark:
@@ -30,8 +31,8 @@ rule sim_report:
     input:
         code=EVAL_CODE,
     output:
-        table=f"{RESULTS}/sim_report.md",
-        rows=f"{RESULTS}/sim_report.json",
+        table=str(layout.sim_report_file(P)),
+        rows=str(layout.sim_report_file(P).with_suffix(".json")),
     params:
         params=PARAMS,
         values=param_values("sim_report"),

@@ -1,8 +1,8 @@
 # Stage 2 (paper 3.2): the frozen world models' features of every clip, computed once and
 # shared by every variant; one policy per fusion variant; its CALVIN-protocol rollouts.
 
-FEATURES = f"{config['features']['root']}/{PROFILE}"
-POLICY = f"{config['policy']['out']}/{PROFILE}"
+FEATURES = str(layout.features_root(P))
+POLICY = str(layout.model_dir(P.policy, P))
 VARIANTS = config["policy"]["variants"]
 POLICY_CODE = sorted(glob("mowm/policy/*.py") + glob("mowm/policy/fusion/*.py"))
 # what training runs: the planner is rollout-time code (a change to it reruns only rollouts)
@@ -65,7 +65,7 @@ rule rollout_policy:
         policy=f"{POLICY}/{{variant}}",
         code=EVAL_CODE + POLICY_CODE,
     output:
-        directory(f"{RESULTS}/eval/mowm_{{variant}}_{EVAL_SCENE}"),
+        directory(str(layout.eval_dir(P, "mowm_{variant}", EVAL_SCENE))),
     params:
         params=PARAMS,
         values=param_values("rollout_policy"),
@@ -86,7 +86,7 @@ rule rollout_policy_seen:
         policy=f"{POLICY}/{{variant}}",
         code=EVAL_CODE + POLICY_CODE,
     output:
-        directory(f"{RESULTS}/eval/mowm_{{variant}}_seen"),
+        directory(str(layout.eval_dir(P, "mowm_{variant}", "seen"))),
     params:
         params=PARAMS,
         values=param_values("rollout_policy_seen"),
@@ -107,7 +107,7 @@ rule eval_tasks:
         policy=f"{POLICY}/{{variant}}",
         code=EVAL_CODE + POLICY_CODE,
     output:
-        directory(f"{RESULTS}/eval_tasks/mowm_{{variant}}"),
+        directory(str(layout.eval_tasks_dir(P, "mowm_{variant}"))),
     params:
         params=PARAMS,
         values=param_values("eval_tasks"),

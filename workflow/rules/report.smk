@@ -1,7 +1,7 @@
 # The report (paper 4.2, Table 1 and Table 2): every variant's measured rollouts beside the
 # paper's reported rows, and figures; reports/ for the default profile, reports/<profile>/ else.
 
-REPORTS = "reports" if PROFILE == "default" else f"reports/{PROFILE}"
+REPORTS = str(layout.report_dir(P))
 REPORT_CODE = sorted(
     glob("mowm/report/*.py")
     + glob("mowm/report/*.yaml")

@@ -1,8 +1,8 @@
 # World models (paper 3.1): the latent world model F (eq. 2) on the cached V-JEPA 2 tokens, and
 # its visualisation decoder (paper 4.3).
 
-LATENT_WM = f"{config['latent_wm']['out']}/{PROFILE}"
-LATENT_DECODER = f"{config['latent_decoder']['out']}/{PROFILE}"
+LATENT_WM = str(layout.model_dir(P.latent_wm, P))
+LATENT_DECODER = str(layout.model_dir(P.latent_decoder, P))
 
 
 rule train_latent_wm:
@@ -56,8 +56,8 @@ rule train_latent_decoder:
 
 
 # The pixel world model G (eq. 1; SVD's UNet with text cross-attention) and its inspection.
-PIXEL_WM = f"{config['pixel_wm']['out']}/{PROFILE}"
-PIXEL_VIZ = f"{config['pixel_wm']['viz_out']}/{PROFILE}"
+PIXEL_WM = str(layout.model_dir(P.pixel_wm, P))
+PIXEL_VIZ = str(layout.pixel_viz_dir(P))
 PIXEL_CODE = ["mowm/world_models/pixel.py", "mowm/world_models/pixel_data.py"]
 
 
