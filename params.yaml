@@ -181,7 +181,9 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
                            # names; `state`: the privileged-state diagnostic (no images)
   dim: 128                 # D, the shared width of eq. 4
   fusion_heads: 4          # cross_attn
-  frame_channels: [32, 64] # `none`: current-frame CNN, one stride-2 conv per entry
+  fusion: {}               # a variant's own settings, policy.fusion.<variant>.<key>, declared
+                           # with their defaults in the variant's file (mowm.policy.fusion;
+                           # `none`: frame_channels, its current-frame CNN's widths)
   head: transformer        # eps_theta: transformer (a token per action) | mlp (FiLM MLP)
   head_width: 128          # the denoiser's width
   head_depth: 3

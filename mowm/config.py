@@ -145,6 +145,24 @@ def _build(cls: type, raw: dict, prefix: str) -> Any:
     return cls(**kwargs)
 
 
+def build_settings(cls: type, raw: dict, prefix: str) -> Any:
+    """The frozen dataclass ``cls`` from the params mapping ``raw`` (keys under ``prefix``,
+    e.g. ``policy.fusion.none.``): an unknown key, a float for an int or the class's own check
+    fails as one :class:`ParamsError` naming the key."""
+    if not isinstance(raw, dict):
+        raise ParamsError(f"{prefix.rstrip('.')}: {raw!r} is not a mapping")
+    names = sorted(f.name for f in dataclasses.fields(cls))
+    unknown = sorted(set(raw) - set(names))
+    if unknown:
+        raise ParamsError(f"key {prefix}{unknown[0]!s}: unknown (known: {', '.join(names)})")
+    try:
+        return _build(cls, raw, prefix)
+    except ParamsError:
+        raise
+    except (TypeError, ValueError) as e:
+        raise ParamsError(f"{prefix.rstrip('.')}: {e}") from None
+
+
 def load_params(*paths: str | os.PathLike[str]) -> Params:
     """Merge ``paths`` (params.yaml first, then overlays), validate, and build :class:`Params`."""
     if not paths:

@@ -6,7 +6,8 @@ other sections), whose :class:`ParamsError` they raise; :mod:`mowm.config` re-ex
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 from mowm.config_sections import ParamsError, _check_precision
 
@@ -140,7 +141,9 @@ class PolicyConfig(TrainSection):
                                  "adaptive", "state")
     dim: int = 128  # D: the shared embedding width of eq. 4
     fusion_heads: int = 4  # cross_attn
-    frame_channels: tuple[int, ...] = (32, 64)  # `none`: the current-frame CNN (stride 2 each)
+    # a variant's own settings, policy.fusion.<variant>.<key>: each variant declares them with
+    # their defaults in its own file (Fusion.Settings, mowm.policy.fusion), which checks them
+    fusion: dict[str, dict[str, Any]] = field(default_factory=dict)
     head: str = "transformer"  # eps_theta's network: transformer | mlp (mowm.policy.denoisers)
     head_width: int = 128  # the denoiser's width
     head_depth: int = 3

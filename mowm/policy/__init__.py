@@ -24,6 +24,7 @@ and the normalisers' statistics) by :func:`save_policy`; :func:`load_policy` reb
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -47,7 +48,7 @@ from mowm.policy.normalize import (
 from mowm.saved_model import CONFIG_FILE, MODEL_FILE, SavedModel
 
 FORMAT = "mowm-policy/1"
-ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "head_depth",
+ARCH_KEYS = ("dim", "fusion_heads", "fusion", "head", "head_width", "head_depth",
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
              "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
              "angles", "scene_relative", "scene_text", "scene_tokens", "scene_yaw",
@@ -56,7 +57,8 @@ ARCH_KEYS = ("dim", "fusion_heads", "frame_channels", "head", "head_width", "hea
 ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
                  "angles": "raw", "scene_relative": False, "scene_text": False,
                  "scene_tokens": "mlp", "scene_yaw": False, "robot_state": "full",
-                 "commanded_pose": False, "scene_layout": False, "action_space": "relative"}
+                 "commanded_pose": False, "scene_layout": False, "action_space": "relative",
+                 "fusion": {}}
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 
@@ -195,7 +197,10 @@ class Policy(SavedModel):
     def config_dict(self) -> dict[str, Any]:
         """Constructor arguments, as saved in ``model_config.json``."""
         arch = {k: getattr(self.cfg, k) for k in ARCH_KEYS}
-        arch["frame_channels"] = list(arch["frame_channels"])
+        own = self.fusion.settings  # only the variant's own settings, as the model built them
+        arch["fusion"] = {} if own is None else {
+            self.variant: {k: list(v) if isinstance(v, tuple) else v
+                           for k, v in dataclasses.asdict(own).items()}}
         return {"format": FORMAT, **arch, **{k: getattr(self, k) for k in SHAPE_KEYS}}
 
     @classmethod
@@ -204,7 +209,8 @@ class Policy(SavedModel):
         they existed lacks take :data:`ARCH_DEFAULTS`)."""
         arch = {k: config[k] if k in config or k not in ARCH_DEFAULTS else ARCH_DEFAULTS[k]
                 for k in ARCH_KEYS}
-        arch["frame_channels"] = tuple(arch["frame_channels"])
+        if "frame_channels" in config:  # saved before policy.fusion: the `none` CNN's widths
+            arch["fusion"] = {"none": {"frame_channels": config["frame_channels"]}}
         shapes = {k: config[k] for k in SHAPE_KEYS}
         return cls(PolicyConfig(**arch), shapes.pop("variant"), **shapes)
 

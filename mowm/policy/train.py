@@ -60,7 +60,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     from mowm.train.precision import stage_precision
     from mowm.train.stage import LastEval, final_metrics, finish_model_dir, fit_stage
 
-    check_variants([variant])
+    check_variants([variant], params.policy)
     if variant not in params.policy.variants:
         raise ValueError(f"policy.variants: {variant!r} is not listed {params.policy.variants}")
     t0 = time.perf_counter()

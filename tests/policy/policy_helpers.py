@@ -13,10 +13,11 @@ DIMS = dict(c_low=C_LOW, c_latent=C_LATENT, d_text=D_TEXT, n_tokens=N_S, image_s
 
 def tiny_cfg(**kw: object) -> PolicyConfig:
     """Tiny sizes; eq. 7's epsilon target (the default profile's is ``sample``)."""
-    base: dict[str, object] = dict(dim=16, fusion_heads=2, frame_channels=(8, 8), head_width=16,
+    base: dict[str, object] = dict(dim=16, fusion_heads=2, head_width=16,
                                    head_depth=1, head_heads=2, diffusion_steps_train=20,
                                    diffusion_steps_sample=4, execute_steps=4,
-                                   prediction="epsilon")
+                                   prediction="epsilon",
+                                   fusion={"none": {"frame_channels": (8, 8)}})
     return PolicyConfig(**{**base, **kw})  # type: ignore[arg-type]
 
 

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 from torch import nn
 
 from mowm.config import ROOT, PolicyConfig, load_params
+from mowm.config_sections import ParamsError
 from mowm.policy.fusion import FUSIONS, INPUTS, Fusion, build_fusion, check_variants
 from tests.policy.policy_helpers import (
     C_LATENT,
@@ -49,6 +52,49 @@ def test_configured_variants_exist() -> None:
         check_variants(load_params(ROOT / "params.yaml", *overlay).policy.variants)
     with pytest.raises(KeyError, match="unknown fusion 'nope'"):
         check_variants(["concat", "nope"])
+
+
+class _Gain(Fusion):
+    """What a new variant's file holds: its class with its own settings (no other edit)."""
+
+    name = "gain"
+    needs_pixel = True
+
+    @dataclasses.dataclass(frozen=True)
+    class Settings:
+        gain: float = 1.0
+        taps: int = 2
+
+    def fuse(self, **inputs: torch.Tensor) -> torch.Tensor:
+        return self.w_pixel(inputs["phi_pixel"]) * self.settings.gain
+
+
+def test_a_variant_declares_its_own_settings() -> None:
+    f = _Gain(tiny_cfg(fusion={"gain": {"gain": 3.0}}), **DIMS)
+    assert f.settings == _Gain.Settings(gain=3.0, taps=2)  # the class's default where not given
+    assert _Gain(tiny_cfg(), **DIMS).settings.gain == 1.0
+    with pytest.raises(ParamsError, match=r"policy\.fusion\.gain\.gian: unknown"):
+        _Gain(tiny_cfg(fusion={"gain": {"gian": 3.0}}), **DIMS)
+    with pytest.raises(ParamsError, match=r"policy\.fusion\.gain\.taps.*integer"):
+        _Gain(tiny_cfg(fusion={"gain": {"taps": 2.0}}), **DIMS)
+
+
+def test_fusion_settings_are_checked_before_training() -> None:
+    names = ["concat", "none"]
+    check_variants(names, tiny_cfg(fusion={"none": {"frame_channels": [8]}}))
+    for fusion, match in (({"nope": {}}, r"policy\.fusion\.nope: no such fusion variant"),
+                          ({"concat": {"dim": 3}}, r"policy\.fusion\.concat: .* no settings"),
+                          ({"none": {"frame_channels": [0]}}, r"policy\.fusion\.none: "
+                                                              "frame_channels"),
+                          ({"none": {"frame_channels": [8.0]}}, "integer")):
+        with pytest.raises(ParamsError, match=match):
+            check_variants(names, tiny_cfg(fusion=fusion))
+
+
+def test_the_none_cnn_takes_its_widths_from_its_settings() -> None:
+    a = build_fusion("none", tiny_cfg(fusion={"none": {"frame_channels": [4, 6]}}), **DIMS)
+    convs = [m for m in a.cnn if isinstance(m, nn.Conv2d)]
+    assert [c.out_channels for c in convs[:-1]] == [4, 6]
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -178,7 +224,7 @@ def test_adaptive_gate_depends_on_instruction(cfg: PolicyConfig) -> None:
 
 def test_none_needs_room_for_the_grid() -> None:
     with pytest.raises(ValueError, match="token grid"):
-        build_fusion("none", tiny_cfg(frame_channels=(8, 8, 8, 8)), **DIMS)
+        build_fusion("none", tiny_cfg(fusion={"none": {"frame_channels": (8, 8, 8, 8)}}), **DIMS)
 
 
 def test_state_scene_relative_reads_the_tcp(cfg: PolicyConfig) -> None:

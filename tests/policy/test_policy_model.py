@@ -134,15 +134,20 @@ def test_save_load_round_trip(name: str, opts: dict[str, bool], tmp_path: Path) 
     save_policy(p, tmp_path / name, extra={"latent_wm": "abc"})
     cfg = json.loads((tmp_path / name / CONFIG_FILE).read_text())
     assert cfg["variant"] == name and cfg["extra"] == {"latent_wm": "abc"}
+    assert cfg["fusion"] == ({"none": {"frame_channels": [8, 8]}} if name == "none" else {})
     q = load_policy(tmp_path / name)
     assert not q.training and q.variant == name and q.extra == {"latent_wm": "abc"}
     assert torch.equal(q.action_norm.scale, p.action_norm.scale) and bool(q.state_norm.fitted)
     assert torch.equal(q.sample(batch, generator=torch.Generator().manual_seed(3)), want)
-    assert q.cfg.frame_channels == p.cfg.frame_channels
+    assert q.fusion.settings == p.fusion.settings
     assert all(getattr(q.cfg, k) == v for k, v in opts.items())
     old = {k: v for k, v in cfg.items() if k not in ("prediction", "scene_relative")}
     assert build_policy(old).cfg.prediction == "epsilon"  # saved before the key existed
     assert not build_policy(old).cfg.scene_relative
+    if name == "none":  # saved before policy.fusion: the CNN's widths at the top level
+        older = {k: v for k, v in cfg.items() if k != "fusion"}
+        older["frame_channels"] = cfg["fusion"]["none"]["frame_channels"]
+        assert build_policy(older).fusion.settings == p.fusion.settings
     with pytest.raises(FileNotFoundError, match="no policy"):
         load_policy(tmp_path / "absent")
 
@@ -331,7 +336,7 @@ def test_policy_params_sections() -> None:
     assert ARCH_DEFAULTS["prediction"] == "epsilon"  # eq. 7: models saved before the key
     assert d.diffusion_steps_sample <= d.diffusion_steps_train and d.sampler == "ddim"
     assert s.variants == d.variants and s.dim < d.dim and s.steps < d.steps
-    assert isinstance(s.frame_channels, tuple)
+    assert s.fusion == {"none": {"frame_channels": [8, 8]}}
 
 
 @pytest.mark.parametrize("text, key", [

@@ -69,7 +69,8 @@ latent_decoder:
 policy:
   dim: 16
   fusion_heads: 2
-  frame_channels: [8, 8]
+  fusion:
+    none: {frame_channels: [8, 8]}
   head_width: 16
   head_depth: 1
   head_heads: 2

@@ -229,7 +229,10 @@ properties:
         uniqueItems: true
       dim: {type: integer, minimum: 4}
       fusion_heads: {type: integer, minimum: 1}
-      frame_channels: {type: array, items: {type: integer, minimum: 1}}
+      fusion:  # per variant its own keys, checked by the variant (mowm.policy.fusion)
+        type: object
+        propertyNames: {pattern: "^[a-z][a-z0-9_]*$"}
+        additionalProperties: {type: object}
       head: {type: string, enum: [transformer, mlp]}
       head_width: {type: integer, minimum: 4}
       head_depth: {type: integer, minimum: 1}

@@ -46,12 +46,13 @@ models' parameters are not part of a fusion module (features come in as tensors)
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch
 from torch import nn
 
-from mowm.config import PolicyConfig
+from mowm.config import PolicyConfig, build_settings
+from mowm.config_sections import ParamsError
 from mowm.registry import Registry, import_plugins, package_modules
 
 INPUTS = ("phi_pixel", "phi_latent", "text_pooled", "frame", "scene_obs", "robot_obs",
@@ -65,6 +66,9 @@ class Fusion(nn.Module):
     its ``needs_*`` attributes name (see the module docstring for the shapes)."""
 
     name: ClassVar[str] = ""
+    # the variant's own settings: a frozen dataclass whose fields and defaults are the keys of
+    # policy.fusion.<name> (built into ``self.settings``); None: the variant has none
+    Settings: ClassVar[type | None] = None
     needs_pixel: bool = False
     needs_latent: bool = False
     needs_text: bool = False
@@ -80,6 +84,7 @@ class Fusion(nn.Module):
         self.c_low, self.c_latent, self.d_text = c_low, c_latent, d_text
         self.n_tokens, self.image_size = n_tokens, image_size
         self.out_tokens = n_tokens  # tokens per step of Phi_final (a variant may set its own)
+        self.settings = variant_settings(type(self), cfg)
         # eq. 4: Phi' = W Phi (after a LayerNorm) for each world model's features it reads
         if type(self).needs_pixel:
             self.w_pixel = projection(c_low, cfg.dim)
@@ -185,10 +190,30 @@ def build_fusion(name: str, cfg: PolicyConfig, *, c_low: int, c_latent: int, d_t
                              n_tokens=n_tokens, image_size=image_size)
 
 
-def check_variants(names: tuple[str, ...] | list[str]) -> None:
-    """Raise ``KeyError`` naming the first unknown variant (e.g. of ``policy.variants``)."""
+def variant_settings(cls: type[Fusion], cfg: PolicyConfig) -> Any:
+    """``cls.Settings`` from ``policy.fusion.<cls.name>`` (the dataclass defaults where a key is
+    not given); None for a variant without settings (which then must have none given)."""
+    raw = cfg.fusion.get(cls.name) or {}
+    if cls.Settings is None:
+        if raw:
+            raise ParamsError(f"policy.fusion.{cls.name}: the variant {cls.name!r} has no "
+                              f"settings (got {sorted(raw)})")
+        return None
+    return build_settings(cls.Settings, raw, f"policy.fusion.{cls.name}.")
+
+
+def check_variants(names: tuple[str, ...] | list[str],
+                   cfg: PolicyConfig | None = None) -> None:
+    """Raise ``KeyError`` naming the first unknown variant (e.g. of ``policy.variants``), and
+    with ``cfg`` a :class:`ParamsError` for a ``policy.fusion`` entry that names no variant or
+    holds a key or value its variant refuses."""
     for n in names:
         FUSIONS.get(n)
+    for n in (cfg.fusion if cfg is not None else {}):
+        if n not in FUSIONS.names():
+            raise ParamsError(f"policy.fusion.{n}: no such fusion variant (known: "
+                              f"{', '.join(FUSIONS.names())})")
+        variant_settings(FUSIONS.get(n), cfg)
 
 
 def _register_all() -> None:
@@ -200,4 +225,4 @@ def _register_all() -> None:
 _register_all()
 
 __all__ = ["FUSIONS", "INPUTS", "ROBOT_OBS_DIM", "SCENE_OBS_DIM", "Fusion", "build_fusion",
-           "check_variants", "projection", "token_grid"]
+           "check_variants", "projection", "token_grid", "variant_settings"]

@@ -2,7 +2,8 @@
 paper lacks).
 
 A small CNN on the current frame [B, 3, H, W] in [0, 1]: one stride-2 3x3 conv + GroupNorm +
-SiLU per entry of ``policy.frame_channels``, a 1x1 conv to D, average pooling to the h x w
+SiLU per entry of ``policy.fusion.none.frame_channels`` (this variant's own setting,
+:class:`FrameFusion.Settings`), a 1x1 conv to D, average pooling to the h x w
 token grid of the world models' features, plus learned position embeddings. The output is
 **one time step**, [B, 1, N_s, D]: the current frame has no future, and the action head reads
 any number of steps (repeating the tokens T times would add no information).
@@ -11,6 +12,7 @@ any number of steps (repeating the tokens T times would add no information).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -24,16 +26,28 @@ class FrameFusion(Fusion):
 
     needs_frame = True
 
+    @dataclass(frozen=True)
+    class Settings:
+        """``policy.fusion.none``."""
+
+        frame_channels: tuple[int, ...] = (32, 64)  # the CNN: one stride-2 conv per entry
+
+        def __post_init__(self) -> None:
+            if not self.frame_channels or min(self.frame_channels) < 1:
+                raise ValueError(f"frame_channels: {list(self.frame_channels)} needs one or "
+                                 "more widths of at least 1")
+
     def build(self) -> None:
         cfg, n_tokens, image_size = self.cfg, self.n_tokens, self.image_size
+        channels = self.settings.frame_channels
         grid = token_grid(n_tokens)
-        if image_size // 2 ** len(cfg.frame_channels) < grid:
+        if image_size // 2 ** len(channels) < grid:
             raise ValueError(f"fusion 'none': image_size {image_size} halved "
-                             f"{len(cfg.frame_channels)} times is smaller than the {grid} x "
-                             f"{grid} token grid (shorten policy.frame_channels)")
+                             f"{len(channels)} times is smaller than the {grid} x "
+                             f"{grid} token grid (shorten policy.fusion.none.frame_channels)")
         layers: list[nn.Module] = []
         c_in = 3
-        for c in cfg.frame_channels:
+        for c in channels:
             layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1),
                        nn.GroupNorm(math.gcd(8, c), c), nn.SiLU()]
             c_in = c
