@@ -3,7 +3,10 @@
 Every variant is a :class:`Fusion` (an ``nn.Module``) in its own file of this package,
 registered in :data:`FUSIONS` under its file name; the package imports every module in it, so
 a new variant is one new file with ``@FUSIONS.register("<file name>")`` on its class, and
-enabling it is a ``policy.variants`` edit in params.
+enabling it is a ``policy.variants`` edit in params. Settings of its own are a frozen dataclass
+``Settings`` on its class (the fields and their defaults); params set them under
+``policy.fusion.<name>`` and the variant reads them as ``self.settings`` (``none``'s
+``frame_channels`` is one).
 
 The interface is uniform: the constructor takes
 ``(cfg: PolicyConfig, *, c_low, c_latent, d_text, n_tokens, image_size)`` (a variant builds its
