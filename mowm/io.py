@@ -162,6 +162,19 @@ class LockHeld(ValueError):
     """Another live process holds the lock."""
 
 
+@contextlib.contextmanager
+def taking_turns(path: Path) -> Iterator[None]:
+    """Hold a blocking exclusive ``flock`` on ``path`` (created with its parents) for the
+    block: processes that each may create the same shared file take turns."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+", encoding="utf-8") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def hold_lock(path: Path, what: str) -> IO[str]:
     """Take an exclusive, non-blocking ``flock`` on ``path`` (created with its parents) and
     write this pid into it; the lock lasts until the returned file is closed or the process
@@ -187,4 +200,5 @@ def hold_lock(path: Path, what: str) -> IO[str]:
 
 
 __all__ = ["LockHeld", "atomic_dir", "fsync", "hold_lock", "pid_alive", "remove_stale",
-           "replace_dir", "save_model_atomic", "temp_sibling", "write_json_atomic"]
+           "replace_dir", "save_model_atomic", "taking_turns", "temp_sibling",
+           "write_json_atomic"]

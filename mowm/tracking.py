@@ -6,7 +6,9 @@ stages, also when mowm is installed elsewhere; MLflow 3 refuses the old ``./mlru
 tracking backend). For a sqlite store the experiment's artifacts go next to the database in
 ``mlruns/<experiment>/``, whatever the working directory. Metrics are buffered and sent with
 ``log_batch`` (one call per flush: 1000 single ``log_metric`` calls take 7.6 s here, one
-``log_batch`` 0.3 s). ``mlflow`` is imported only when a :class:`Tracker` is made.
+``log_batch`` 0.3 s). ``mlflow`` is imported only when a :class:`Tracker` is made. Trackers
+of several processes open a sqlite store in turn (a lock file ``.mlflow.db.lock`` beside it),
+so stages that start together on a fresh project do not race to create its tables.
 """
 
 from __future__ import annotations
@@ -67,11 +69,20 @@ class Tracker:
     def __init__(self, stage: str, *, uri: str | None = None,
                  experiment: str = DEFAULT_EXPERIMENT, run_id: str | None = None,
                  tags: Mapping[str, str] | None = None) -> None:
+        from contextlib import nullcontext
+
         from mlflow import MlflowClient
 
+        from mowm.io import taking_turns
+
         self.uri = tracking_uri(uri)
-        self.client = MlflowClient(self.uri)
-        self.experiment_id = self._experiment(experiment)
+        db = Path(self.uri.removeprefix("sqlite:///")) if self.uri.startswith("sqlite:///") \
+            else None
+        # a fresh sqlite store's tables are made by the first client: two stages starting
+        # together on a project without one (two trainings at once) raced there
+        with taking_turns(db.with_name(f".{db.name}.lock")) if db else nullcontext():
+            self.client = MlflowClient(self.uri)
+            self.experiment_id = self._experiment(experiment)
         self._metrics: list[Any] = []
         run = self._reopen(run_id) if run_id else None
         if run is None:

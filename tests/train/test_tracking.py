@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import shutil
 import sys
+import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
@@ -142,3 +144,33 @@ def test_record_model_tags_attaches_and_ends_the_run(uri: str, tmp_path: Path) -
     assert run.data.tags["mowm.model"] == str(tmp_path / "model")
     assert [a.path for a in t.client.list_artifacts(t.run_id)] == ["metrics.json"]
     record_model(None, "stage_y", tracking, tmp_path / "model")  # untracked: a no-op
+
+
+def _first_run(uri: str, go: Any, out: Any) -> None:
+    go.wait()  # every process opens the fresh store at the same moment
+    try:
+        Tracker("race", uri=uri).finish()
+        out.put("ok")
+    except Exception as e:  # noqa: BLE001 (reported to the parent)
+        out.put(f"{type(e).__name__}: {e}"[:300])
+
+
+def test_processes_creating_a_fresh_store_at_once_all_run(tmp_path: Path) -> None:
+    """Two stages that start together on a project without mlflow.db (two trainings at once)
+    both get their run: the store's tables are created once, not raced (sqlite "duplicate
+    column name")."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    for k in range(3):
+        uri = f"sqlite:///{tmp_path / f'fresh{k}' / 'mlflow.db'}"
+        (tmp_path / f"fresh{k}").mkdir()
+        go, out = ctx.Event(), ctx.Queue()
+        procs = [ctx.Process(target=_first_run, args=(uri, go, out)) for _ in range(3)]
+        for p in procs:
+            p.start()
+        time.sleep(8)  # past their imports
+        go.set()
+        for p in procs:
+            p.join(120)
+        assert [out.get(timeout=5) for _ in procs] == ["ok"] * 3
