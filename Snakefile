@@ -4,7 +4,9 @@
     snakemake --cores 2 all --configfile workflow/params/smoke.yaml   # smoke overlay
 
 Rules pass paths and ``--params`` only; every parameter is read by ``mowm`` from params.yaml
-and the overlays given with ``--configfile`` (handed on in the same order).
+and the overlays given with ``--configfile`` (handed on in the same order). The paths come from
+``mowm.paths`` (the one layout module), so Snakemake runs in the environment mowm is installed
+in (README command 1 makes it).
 """
 
 import shlex
