@@ -51,21 +51,6 @@ PARAMS_FILES = list(
     )
 )
 
-
-class ParamsArgs:
-    """The ``--params`` arguments every rule's command gets (``{params.params}``). Not a str on
-    purpose: Snakemake's params rerun trigger leaves out values it cannot serialise, so which
-    files hold the values is no trigger; what reruns a job is its ``values`` param (the keys
-    its stage reads). Adding an overlay file reruns only the jobs whose values it changes."""
-
-    def __init__(self, files):
-        self.text = " ".join(f"--params {shlex.quote(p)}" for p in files)
-
-    def __str__(self):
-        return self.text
-
-
-PARAMS = ParamsArgs(PARAMS_FILES)
 # the Params every mowm command builds from the same files: the rules' paths are mowm.paths'
 P = load_params(*PARAMS_FILES)
 PROFILE = P.base.profile

@@ -22,6 +22,20 @@ def _stage_params(dvcfile):
     return out
 
 
+class ParamsArgs:
+    """The ``--params`` arguments every rule's command gets (``{params.params}``). Not a str on
+    purpose: Snakemake's params rerun trigger leaves out values it cannot serialise, so which
+    files hold the values is no trigger; what reruns a job is its ``values`` param (the keys
+    its stage reads). Adding an overlay file reruns only the jobs whose values it changes."""
+
+    def __init__(self, files):
+        self.text = " ".join(f"--params {shlex.quote(p)}" for p in files)
+
+    def __str__(self):
+        return self.text
+
+
+PARAMS = ParamsArgs(PARAMS_FILES)  # params.yaml, then every overlay (the Snakefile's list)
 STAGE_PARAMS = _stage_params("dvc.yaml")
 AGILEX_STAGE_PARAMS = _stage_params("workflow/agilex/dvc.yaml")  # the AgileX-only stages
 
