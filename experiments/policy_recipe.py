@@ -109,6 +109,17 @@ ARMS: dict[str, str] = {
     "b256_lr1e-3_1500_obj_cmd_para": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                                      "scene_tokens: objects, commanded_pose: true, "
                                      "paraphrases: true",
+    # session 17: the task's condition (its training phrases' mean), mowm.policy.instructions
+    "b256_lr1e-3_1500_obj_cmd_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                                     "scene_tokens: objects, commanded_pose: true, "
+                                     "text: task",
+    "b256_lr1e-3_6000_obj_cmd_task": "steps: 6000, batch_size: 256, lr: 0.001, warmup: 100, "
+                                     "scene_tokens: objects, commanded_pose: true, "
+                                     "text: task",
+    "b256_lr1e-3_1500_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                             "text: task",
+    "b256_lr1e-3_1500_cmd_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
+                                 "commanded_pose: true, text: task",
 }
 FIT_CLIPS = 256
 
@@ -155,9 +166,12 @@ torch.set_num_threads(1)
 params = load_params("params.yaml", "overlay.yaml")
 m = load_policy("models/policy/" + params.base.profile + "/{variant}", "cpu")
 text = load_text_embeddings(text_file(params))
+from mowm.policy.instructions import TaskConditions
+tc = TaskConditions(text, m.extra["task_phrases"]) if "task_phrases" in m.extra else None
 out = {{}}
 for split in ("training", "validation"):
-    ds = PolicyClips(clips_split(params, split), features_dir(params, split), text, m.needs())
+    ds = PolicyClips(clips_split(params, split), features_dir(params, split), text, m.needs(),
+                     tasks=tc)
     ii = np.random.default_rng(0).choice(len(ds), min({FIT_CLIPS}, len(ds)), replace=False)
     b = ds.__getitems__(sorted(int(i) for i in ii))
     r = action_error(m, b, params.policy.execute_steps)

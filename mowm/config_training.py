@@ -173,6 +173,9 @@ class PolicyConfig(TrainSection):
     # robot state (and the `state` variant's scene state)
     scene_relative: bool = False  # `state`: the blocks' positions relative to the TCP as inputs
     scene_text: bool = False  # `state`: the instruction as an input of the scene MLP
+    text: str = "phrase"  # the text condition: phrase (the instruction's pooled embedding) |
+    # task (the mean of its task's training phrases'; a rollout's instruction takes the task of
+    # the nearest training phrase: mowm.policy.instructions.TaskConditions)
     instruction_snap: bool = False  # rollouts only: an unseen instruction is replaced by the
     # nearest training instruction (pooled-embedding cosine; mowm.policy.instructions)
     robot_state: str = "full"  # robot_obs dims the policy reads: full (15) | tcp (TCP pose,
@@ -223,6 +226,11 @@ class PolicyConfig(TrainSection):
             raise ParamsError(f"policy.text_noise: {self.text_noise} must be >= 0")
         if self.execute_steps < 1:
             raise ParamsError("policy.execute_steps: must be >= 1")
+        if self.text not in ("phrase", "task"):
+            raise ParamsError(f"policy.text: {self.text!r} is not phrase|task")
+        if self.text == "task" and self.paraphrases:
+            raise ParamsError("policy.paraphrases: a task condition (policy.text: task) has no "
+                              "phrase to draw")
         if self.action_space not in ("relative", "pose"):
             raise ParamsError(f"policy.action_space: {self.action_space!r} is not relative|pose")
 

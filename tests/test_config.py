@@ -174,3 +174,11 @@ def test_integral_params_refuse_floats(tmp_path: Path, text: str, key: str) -> N
     with pytest.raises(ParamsError, match="must be an integer") as e:
         load_params(PARAMS, bad)
     assert key in str(e.value) and str(bad) in str(e.value)
+
+
+def test_task_text_condition_refuses_paraphrases(tmp_path: Path) -> None:
+    bad = _yaml(tmp_path, "policy: {text: task, paraphrases: true}\n")
+    with pytest.raises(ParamsError, match="policy.paraphrases"):
+        load_params(PARAMS, bad)
+    with pytest.raises(ParamsError, match=r"policy\.text"):
+        load_params(PARAMS, _yaml(tmp_path, "policy: {text: words}\n", "o2.yaml"))

@@ -12,6 +12,8 @@ With ``paraphrases`` (``policy.paraphrases``, training only) each draw of a clip
 pooled embedding of a random one of the split's instructions for the clip's task (drawn from
 torch's global RNG, which the trainer's checkpoints restore), so the instruction says which
 task, never which demonstration: an augmentation for the held-out evaluation phrases.
+With ``tasks`` (``policy.text: task``, a :class:`~mowm.policy.instructions.TaskConditions` of
+the training split) every clip's ``text_pooled`` is its task's condition, whatever its phrase.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from torch.utils.data import Dataset
 from mowm.data.clips import ClipDataset
 from mowm.encoders.text import TextEmbeddings
 from mowm.policy.features import FeatureCache
+from mowm.policy.instructions import TaskConditions
 
 
 class PolicyClips(Dataset):
@@ -35,7 +38,9 @@ class PolicyClips(Dataset):
     def __init__(self, clips_dir: str | os.PathLike[str], features_dir: str | os.PathLike[str],
                  text: TextEmbeddings, needs: tuple[str, ...], *,
                  hashes: dict[str, str] | None = None, limit: int | None = None,
-                 paraphrases: bool = False) -> None:
+                 paraphrases: bool = False, tasks: TaskConditions | None = None) -> None:
+        if paraphrases and tasks is not None:
+            raise ValueError("policy: paraphrases and text: task exclude each other")
         self.clips = ClipDataset(clips_dir)
         self.needs = tuple(needs)
         streams = [s for s in ("phi_pixel", "phi_latent") if s in self.needs]
@@ -57,8 +62,12 @@ class PolicyClips(Dataset):
         self.n = len(self.clips) if limit is None else min(limit, len(self.clips))
         idx = self.clips.index
         lang = idx["lang_index"][self.clips.clips[:self.n]]
-        self.text_rows = text.rows([self.clips.anns[int(i)] for i in lang])
-        self.pooled = text.pooled
+        if tasks is None:
+            self.text_rows = text.rows([self.clips.anns[int(i)] for i in lang])
+            self.pooled = text.pooled
+        else:
+            self.text_rows = tasks.rows([self.clips.tasks[int(i)] for i in lang])
+            self.pooled = tasks.table
         self.choices: np.ndarray | None = None  # [n, K] text rows of the clip's task, padded
         self.n_choices: np.ndarray | None = None
         if paraphrases:

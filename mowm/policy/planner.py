@@ -10,7 +10,9 @@ The world models run in ``features.precision`` (as the cache did), the policy in
 With ``policy.commanded_pose`` the policy also reads the robot controller's target pose
 (:func:`commanded_pose`), with ``policy.scene_layout`` the env's fixture positions. With
 ``policy.instruction_snap`` an unseen instruction is replaced by the nearest training one
-first (:mod:`mowm.policy.instructions`). The sampler's noise is seeded from ``base.seed``, the
+first (:mod:`mowm.policy.instructions`); a policy trained with ``policy.text: task`` reads the
+condition of the nearest training instruction's task (the world models still read the
+phrase). The sampler's noise is seeded from ``base.seed``, the
 evaluation's sequences seed (a rollout seed, :mod:`mowm.eval.seeded`) and the robot state, so a
 chain's outcome does not depend on which worker runs it.
 
@@ -74,6 +76,11 @@ class MoWMPlanner:
 
             self.snap = InstructionSnap(self.wm.text, training_instructions(
                 clips_split(params, "training")))
+        self.tasks = None  # policy.text task: the instruction's task's condition
+        if "task_phrases" in self.policy.extra:
+            from mowm.policy.instructions import TaskConditions
+
+            self.tasks = TaskConditions(self.wm.text, self.policy.extra["task_phrases"])
         self.precision = stage_precision(params.base, params.policy)
         self.device = device
         self.execute = params.policy.execute_steps
@@ -106,7 +113,11 @@ class MoWMPlanner:
             batch.update(self.wm.features(frame, [instruction]), frame=frame)
         if "scene_obs" in self.policy.needs():
             batch["scene_obs"] = torch.from_numpy(np.asarray(obs["scene_obs"], np.float32))[None]
-        batch["text_pooled"] = self.wm.text_inputs([instruction])[2]
+        if self.tasks is not None:
+            batch["text_pooled"] = torch.from_numpy(self.tasks(instruction).copy())[None].to(
+                self.device)
+        else:
+            batch["text_pooled"] = self.wm.text_inputs([instruction])[2]
         batch["robot_obs"] = torch.from_numpy(robot_obs)[None]
         if "target_obs" in self.policy.needs():  # the pose the next relative action adds to
             batch["target_obs"] = torch.from_numpy(commanded_pose(self.env))[None]

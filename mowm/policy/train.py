@@ -54,6 +54,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     from mowm.policy.data import PolicyClips, collate_batch
     from mowm.policy.features import FeatureCache
     from mowm.policy.fusion import FUSIONS, check_variants
+    from mowm.policy.instructions import TaskConditions, task_phrases
     from mowm.policy.normalize import clip_statistics, clip_targets
     from mowm.tracking import record_model
     from mowm.train import seed_everything
@@ -85,10 +86,12 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
                    n_tokens=n_tokens, image_size=clips.image_size, T=clips.T,
                    chunk=clips.chunk_len, action_dim=layout.action_dim,
                    state_dim=layout.robot_obs)
+    phrases = task_phrases(clips_split(params, "training")) if cfg.text == "task" else None
+    tasks = TaskConditions(text, phrases) if phrases is not None else None
     train = PolicyClips(clips_split(params, "training"), features_dir(params, "training"), text,
-                        model.needs(), hashes=hashes, paraphrases=cfg.paraphrases)
+                        model.needs(), hashes=hashes, paraphrases=cfg.paraphrases, tasks=tasks)
     val = PolicyClips(clips_split(params, "validation"), features_dir(params, "validation"),
-                      text, model.needs(), hashes=hashes, limit=cfg.eval_clips)
+                      text, model.needs(), hashes=hashes, limit=cfg.eval_clips, tasks=tasks)
     targets = clip_targets(train.clips) if "target_obs" in model.needs() else None
     fixtures = None
     if train.fixtures is not None:  # policy.scene_layout: those of the clips' current frames
@@ -114,8 +117,10 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
                            track=track, progress=progress)
         metrics = final_metrics(ev.metrics, result, parameters=n_params)
         # the trainer wrote the weights; trainer_state.json keeps the path it wrote them to
-        save_policy(model, tmp, {"world_models": hashes, "profile": params.base.profile},
-                    weights=False)
+        extra = {"world_models": hashes, "profile": params.base.profile}
+        if phrases is not None:  # what a rollout maps an instruction to a task condition with
+            extra["task_phrases"] = phrases
+        save_policy(model, tmp, extra, weights=False)
         finish_model_dir(tmp, final, metrics, point_state=False)
     if track:
         record_model(result.run_id, stage, params.tracking, final, (final / METRICS_FILE,))

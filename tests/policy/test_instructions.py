@@ -35,3 +35,32 @@ def test_training_instructions_from_the_clips(tmp_path: Path) -> None:
     assert training_instructions(tmp_path) == ["b", "a"]
     with pytest.raises(ValueError, match="meta.json"):
         training_instructions(tmp_path / "absent")
+
+
+def test_task_conditions_pool_a_tasks_phrases_and_snap_unseen_ones() -> None:
+    from mowm.policy.instructions import TaskConditions
+
+    text = _text(["open the drawer", "pull the drawer open", "push the button", "yank it out"],
+                 [[1, 0, 0], [0.6, 0.8, 0], [0, 0, 1], [0.7, 0.75, 0.1]])
+    tc = TaskConditions(text, {"open_drawer": ["open the drawer", "pull the drawer open"],
+                               "press": ["push the button"]})
+    mean = np.asarray([1.6, 0.8, 0]) / np.linalg.norm([1.6, 0.8, 0])
+    np.testing.assert_allclose(tc.table[tc.rows(["open_drawer"])[0]], mean, rtol=1e-6)
+    np.testing.assert_allclose(tc("pull the drawer open"), tc("open the drawer"))
+    assert tc.task("yank it out") == "open_drawer"  # unseen: the nearest phrase's task
+    np.testing.assert_allclose(tc("push the button"), [0, 0, 1])
+    with pytest.raises(ValueError, match="close_drawer"):
+        tc.rows(["close_drawer"])
+    with pytest.raises(ValueError, match="two tasks"):
+        TaskConditions(text, {"a": ["push the button"], "b": ["push the button"]})
+
+
+def test_task_phrases_group_the_training_clips(tmp_path: Path) -> None:
+    from mowm.policy.instructions import task_phrases
+
+    (tmp_path / "meta.json").write_text(json.dumps(
+        {"lang": {"ann": ["b", "a", "b", "c"], "task": ["t", "t", "t", "u"]}}))
+    assert task_phrases(tmp_path) == {"t": ["b", "a"], "u": ["c"]}
+    (tmp_path / "meta.json").write_text(json.dumps({"lang": {"ann": ["b"], "task": []}}))
+    with pytest.raises(ValueError, match="differ in length"):
+        task_phrases(tmp_path)

@@ -266,3 +266,58 @@ def test_paraphrases_draw_instructions_of_the_clips_task(stage2: Params, tmp_pat
             assert s in of_task[tasks[int(lang[i])]]
             changed += s != anns[int(lang[i])]
     assert changed > 0
+
+
+def test_task_text_condition_trains_and_plans_on_the_tasks_condition(stage2: Params, tmp_path,
+                                                                     monkeypatch) -> None:
+    """policy.text task: every clip of a task has one condition (its training phrases' mean),
+    the saved policy keeps the task phrases, and a rollout's unseen instruction takes the
+    condition of its nearest training phrase's task."""
+    import dataclasses
+
+    from mowm.encoders.text import load_text_embeddings
+    from mowm.eval.policy import POLICIES, load_policies
+    from mowm.eval.worker import make_env
+    from mowm.paths import clips_split, text_file
+    from mowm.policy.data import PolicyClips
+    from mowm.policy.instructions import TaskConditions, task_phrases
+    from mowm.policy.train import train_policy
+    from mowm.sim.language import EVAL_ANNOTATIONS
+
+    monkeypatch.chdir(tmp_path)
+    text = load_text_embeddings(text_file(stage2))
+    phrases = task_phrases(clips_split(stage2, "training"))
+    tc = TaskConditions(text, phrases)
+    clips = PolicyClips(clips_split(stage2, "training"), tmp_path / "none", text,
+                        ("text_pooled", "robot_obs"), tasks=tc)
+    got = clips.batch()["text_pooled"].numpy()
+    lang = clips.clips.index["lang_index"][clips.clips.clips]
+    tasks = [clips.clips.tasks[int(i)] for i in lang]
+    for t in set(tasks):
+        mean = text.pooled[text.rows(phrases[t])].astype(np.float64).mean(0)
+        for row in got[[i for i, u in enumerate(tasks) if u == t]]:
+            np.testing.assert_allclose(row, mean / np.linalg.norm(mean), rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="exclude each other"):
+        PolicyClips(clips_split(stage2, "training"), tmp_path / "none", text,
+                    ("text_pooled",), tasks=tc, paraphrases=True)
+
+    params = dataclasses.replace(stage2, policy=dataclasses.replace(
+        stage2.policy, text="task", out=str(tmp_path / "policy")))
+    s = train_policy(params, "none", progress=False, track=False)
+    load_policies()
+    env = make_env(params, "D", render=True)
+    try:
+        planner = POLICIES.get("mowm_none")(env, params)
+        assert planner.policy.extra["task_phrases"] == phrases
+        seen = []
+        sample = planner.policy.sample
+        monkeypatch.setattr(planner.policy, "sample",
+                            lambda batch, **kw: seen.append(batch["text_pooled"]) or
+                            sample(batch, **kw))
+        phrase = EVAL_ANNOTATIONS["open_drawer"]
+        planner.step(env.reset(), phrase)
+        np.testing.assert_allclose(seen[0][0].numpy(), tc(phrase))
+        assert tc.task(phrase) in phrases
+    finally:
+        env.close()
+    assert (s["out"] / "model.safetensors").is_file()

@@ -132,16 +132,19 @@ def test_a_params_change_reruns_exactly_its_readers(smoke_run: SmokeRun) -> None
 
 def test_an_added_overlay_reruns_only_what_its_values_change(smoke_run: SmokeRun) -> None:
     """The overlay files are no rerun trigger (issue 16, item 9): a second overlay that sets
-    policy.lr reruns the policy stages and their readers only, not the whole DAG."""
+    policy.lr reruns the policy stages and their readers only, not the whole DAG; one that
+    repeats values (a key the smoke overlay does not set, so the merged section's key order
+    changes) reruns nothing."""
     wf = smoke_run.wf
     assert smoke_run.proc.returncode == 0, smoke_run.proc.stdout[-4000:]
     smoke = yaml.safe_load((wf / SMOKE).read_text())
     base = yaml.safe_load((ROOT / "params.yaml").read_text())
     value = smoke["policy"].get("lr", base["policy"]["lr"])
     lr = {"policy": {"lr": value * 2}}
+    same = {"policy": {"lr": value}, "base": smoke["base"]}
     n = len(base["policy"]["variants"])
     for extra, want in ((lr, {"train_policy": n, "rollout_policy": n, "rollout_policy_seen": n,
-                              "eval_tasks": n, "render_report": 1, "all": 1}),):
+                              "eval_tasks": n, "render_report": 1, "all": 1}), (same, {})):
         path = wf / "extra_overlay.yaml"
         path.write_text(yaml.safe_dump(extra))
         try:

@@ -45,13 +45,31 @@ AGILEX_STAGE_PARAMS = _stage_params("workflow/agilex/dvc.yaml")  # the AgileX-on
 THREADS = config["base"].get("threads") or workflow.cores
 
 
+def _canonical(value, template):
+    """``value`` with every mapping's keys in params.yaml's order (``template``; keys it lacks
+    after them, sorted). Snakemake's params trigger compares reprs, and the merged config's key
+    order depends on the overlays (Snakemake starts the config from the --configfile values,
+    then adds params.yaml's other keys): an overlay that only repeats a value would otherwise
+    reorder its section and rerun the section's readers. Without overlays the order is
+    params.yaml's already, so runs recorded before keep their values."""
+    if isinstance(value, dict):
+        template = template if isinstance(template, dict) else {}
+        keys = [k for k in template if k in value] + sorted(k for k in value if k not in template)
+        return {k: _canonical(value[k], template.get(k)) for k in keys}
+    return value
+
+
+_PARAMS_ORDER = yaml.safe_load(Path("params.yaml").read_text())
+
+
 def param_values(stage, table=STAGE_PARAMS):
     """{key: value} of the params keys that ``stage`` reads (in ``table``), from the merged
-    config."""
+    config, in an order no overlay changes."""
     values = {}
     for key in table[stage]:
-        node = config
+        node, template = config, _PARAMS_ORDER
         for part in key.split("."):
             node = node[part]
-        values[key] = node
+            template = template.get(part) if isinstance(template, dict) else None
+        values[key] = _canonical(node, template)
     return values

@@ -252,6 +252,7 @@ properties:
       action_space: {type: string, enum: [relative, pose]}
       robot_state: {type: string, enum: [full, tcp]}
       instruction_snap: {type: boolean}
+      text: {type: string, enum: [phrase, task]}
       ffn_mult: {type: number, exclusiveMinimum: 0}
       dropout: {type: number, minimum: 0, maximum: 1}
       diffusion_steps_train: {type: integer, minimum: 1}
