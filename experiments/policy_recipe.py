@@ -33,6 +33,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from policy_curve import mowm as run_stage  # noqa: E402 (the same runner and log)
 
@@ -122,6 +124,18 @@ ARMS: dict[str, str] = {
                                  "commanded_pose: true, text: task",
 }
 FIT_CLIPS = 256
+#: the `state` variant's own settings: an arm names them flat, the overlay puts them under
+#: policy.fusion.state
+STATE_KEYS = ("scene_tokens", "scene_relative", "scene_text", "scene_yaw", "scene_layout")
+
+
+def arm_policy(arm: str) -> dict[str, Any]:
+    """The policy overlay of ``arm`` (:data:`ARMS`' flat keys, the state settings nested)."""
+    policy = yaml.safe_load("{" + ARMS[arm] + "}")
+    state = {k: policy.pop(k) for k in STATE_KEYS if k in policy}
+    if state:
+        policy["fusion"] = {"state": state}
+    return policy
 
 
 def mowm(d: Path, *args: str, overlays: tuple[str, ...] = ()) -> float:
@@ -139,11 +153,12 @@ def prepare(run_dir: Path, d: Path, arm: str, seed: int, seeds: int, chains: int
             if (run_dir / "models" / m).exists():
                 (d / "models" / m).symlink_to(run_dir / "models" / m)
         (d / "params.yaml").symlink_to(ROOT / "params.yaml")
-    policy = ARMS[arm]
-    steps = int(policy.split("steps:")[1].split(",")[0])
+    policy = arm_policy(arm)
+    steps = policy["steps"]
+    policy.update(threads=1, eval_every=steps, checkpoint_every=steps)
     (d / "overlay.yaml").write_text(
         f"base: {{seed: {seed}, threads: 1}}\n"
-        f"policy: {{{policy}, threads: 1, eval_every: {steps}, checkpoint_every: {steps}}}\n"
+        f"policy: {yaml.safe_dump(policy, default_flow_style=True, sort_keys=False).strip()}\n"
         f"rollout: {{seeds: {list(range(seeds))}, num_sequences: {chains}, videos: 0}}\n"
         "eval: {workers: 1, videos: 0}\n"
         f"eval_tasks: {{workers: 1, starts: {task_starts}"

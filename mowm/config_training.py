@@ -171,8 +171,6 @@ class PolicyConfig(TrainSection):
     # of its task from the training split (mowm.policy.data.PolicyClips)
     state_noise: float = 0.0  # training only: Gaussian noise of this std on the standardised
     # robot state (and the `state` variant's scene state)
-    scene_relative: bool = False  # `state`: the blocks' positions relative to the TCP as inputs
-    scene_text: bool = False  # `state`: the instruction as an input of the scene MLP
     text: str = "phrase"  # the text condition: phrase (the instruction's pooled embedding) |
     # task (the mean of its task's training phrases'; a rollout's instruction takes the task of
     # the nearest training phrase: mowm.policy.instructions.TaskConditions)
@@ -180,13 +178,8 @@ class PolicyConfig(TrainSection):
     # nearest training instruction (pooled-embedding cosine; mowm.policy.instructions)
     robot_state: str = "full"  # robot_obs dims the policy reads: full (15) | tcp (TCP pose,
     # gripper width and command: no arm joints; mowm.policy.normalize.ROBOT_TCP)
-    scene_tokens: str = "mlp"  # `state`: mlp (one MLP on scene_obs) | objects (a token per
-    # block and fixture, text-modulated, with self-attention: mowm.policy.fusion.state)
-    scene_yaw: bool = False  # `state` objects: each block's yaw relative to the TCP's (sin, cos)
     commanded_pose: bool = False  # the controller's commanded TCP pose minus the measured one
     # as a state input: the pose CALVIN's relative actions add to (mowm.policy.normalize)
-    scene_layout: bool = False  # `state` objects: the fixtures' positions in the clip's scene
-    # (the sim's layouts, mowm.sim.scenes) as inputs of their tokens
     action_space: str = "relative"  # what the head denoises: relative (CALVIN's rel_actions) |
     # pose (the chunk's commanded TCP poses relative to the measured TCP: position control;
     # mowm.policy.action_space)
@@ -214,12 +207,6 @@ class PolicyConfig(TrainSection):
             raise ParamsError(f"policy.angles: {self.angles!r} is not raw|sincos")
         if self.robot_state not in ("full", "tcp"):
             raise ParamsError(f"policy.robot_state: {self.robot_state!r} is not full|tcp")
-        if self.scene_tokens not in ("mlp", "objects"):
-            raise ParamsError(f"policy.scene_tokens: {self.scene_tokens!r} is not mlp|objects")
-        if self.scene_yaw and self.scene_tokens != "objects":
-            raise ParamsError("policy.scene_yaw: needs policy.scene_tokens: objects")
-        if self.scene_layout and self.scene_tokens != "objects":
-            raise ParamsError("policy.scene_layout: needs policy.scene_tokens: objects")
         if self.state_noise < 0:
             raise ParamsError(f"policy.state_noise: {self.state_noise} must be >= 0")
         if self.text_noise < 0:

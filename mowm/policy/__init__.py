@@ -51,14 +51,15 @@ FORMAT = "mowm-policy/1"
 ARCH_KEYS = ("dim", "fusion_heads", "fusion", "head", "head_width", "head_depth",
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
              "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
-             "angles", "scene_relative", "scene_text", "scene_tokens", "scene_yaw",
-             "robot_state", "commanded_pose", "scene_layout", "action_space")
+             "angles", "robot_state", "commanded_pose", "action_space")
 # keys a model saved before they existed lacks
 ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
-                 "angles": "raw", "scene_relative": False, "scene_text": False,
-                 "scene_tokens": "mlp", "scene_yaw": False, "robot_state": "full",
-                 "commanded_pose": False, "scene_layout": False, "action_space": "relative",
-                 "fusion": {}}
+                 "angles": "raw", "robot_state": "full", "commanded_pose": False,
+                 "action_space": "relative", "fusion": {}}
+# saved before policy.fusion: {top-level key: the variant whose setting it is now}
+MOVED_TO_FUSION = {"frame_channels": "none", "scene_tokens": "state",
+                   "scene_relative": "state", "scene_text": "state", "scene_yaw": "state",
+                   "scene_layout": "state"}
 SHAPE_KEYS = ("variant", "c_low", "c_latent", "d_text", "n_tokens", "image_size", "T", "chunk",
               "action_dim", "state_dim")
 
@@ -118,8 +119,9 @@ class Policy(SavedModel):
         :func:`mowm.policy.normalize.clip_statistics`); ``scene_obs`` for the variants that
         read it (``state``), ``target_obs`` with ``policy.commanded_pose``
         (:func:`~mowm.policy.normalize.clip_targets`), ``fixtures`` with
-        ``policy.scene_layout``. ``actions`` [N, chunk, A]: with ``policy.action_space: pose``
-        the statistics are those of the pose chunks (which need ``target_obs``)."""
+        ``policy.fusion.state.scene_layout``. ``actions`` [N, chunk, A]: with
+        ``policy.action_space: pose`` the statistics are those of the pose chunks (which need
+        ``target_obs``)."""
         self.action_norm.fit(self.labels(actions, robot_obs, target_obs))
         self.state_norm.fit(self.state_features(robot_obs, target_obs))
         self.fusion.fit_statistics(scene_obs, robot_obs, fixtures)
@@ -209,8 +211,10 @@ class Policy(SavedModel):
         they existed lacks take :data:`ARCH_DEFAULTS`)."""
         arch = {k: config[k] if k in config or k not in ARCH_DEFAULTS else ARCH_DEFAULTS[k]
                 for k in ARCH_KEYS}
-        if "frame_channels" in config:  # saved before policy.fusion: the `none` CNN's widths
-            arch["fusion"] = {"none": {"frame_channels": config["frame_channels"]}}
+        if not config.get("fusion"):  # saved before policy.fusion: the variant's own keys
+            own = {k: config[k] for k, v in MOVED_TO_FUSION.items()
+                   if k in config and v == config["variant"]}
+            arch["fusion"] = {config["variant"]: own} if own else {}
         shapes = {k: config[k] for k in SHAPE_KEYS}
         return cls(PolicyConfig(**arch), shapes.pop("variant"), **shapes)
 

@@ -6,7 +6,7 @@ streams asked for), ``frame`` [3, H, W] (the current frame; for variants that re
 ``text_pooled`` [D_text] (the instruction's pooled embedding), ``robot_obs`` [15],
 ``scene_obs`` [24] (for variants that read it), ``target_obs`` [6] (the commanded TCP pose,
 with ``policy.commanded_pose``), ``fixtures`` [6, 3] (the scene's fixture positions, with
-``policy.scene_layout``) and ``actions`` [chunk, 7] (raw ``rel_actions``).
+``policy.fusion.state.scene_layout``) and ``actions`` [chunk, 7] (raw ``rel_actions``).
 
 With ``paraphrases`` (``policy.paraphrases``, training only) each draw of a clip takes the
 pooled embedding of a random one of the split's instructions for the clip's task (drawn from
@@ -54,7 +54,7 @@ class PolicyClips(Dataset):
         if "target_obs" in self.needs and "target_obs" not in self.clips.index:
             raise ValueError(f"{clips_dir}: the clips index has no target_obs (made before "
                              "policy.commanded_pose existed): rerun `mowm preprocess`")
-        self.fixtures = None  # [rows, 6, 3] with policy.scene_layout
+        self.fixtures = None  # [rows, 6, 3] with policy.fusion.state.scene_layout
         if "fixtures" in self.needs:
             from mowm.policy.scene_objects import frame_fixtures
 

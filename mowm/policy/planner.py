@@ -8,7 +8,8 @@ cache the policy trained on), the policy samples an action chunk (DDIM), and the
 The world models run in ``features.precision`` (as the cache did), the policy in
 ``policy.precision`` (as it trained; each falls back on ``base.precision``).
 With ``policy.commanded_pose`` the policy also reads the robot controller's target pose
-(:func:`commanded_pose`), with ``policy.scene_layout`` the env's fixture positions. With
+(:func:`commanded_pose`), with ``policy.fusion.state.scene_layout`` the env's fixture
+positions. With
 ``policy.instruction_snap`` an unseen instruction is replaced by the nearest training one
 first (:mod:`mowm.policy.instructions`); a policy trained with ``policy.text: task`` reads the
 condition of the nearest training instruction's task (the world models still read the
@@ -121,7 +122,7 @@ class MoWMPlanner:
         batch["robot_obs"] = torch.from_numpy(robot_obs)[None]
         if "target_obs" in self.policy.needs():  # the pose the next relative action adds to
             batch["target_obs"] = torch.from_numpy(commanded_pose(self.env))[None]
-        if "fixtures" in self.policy.needs():  # the env's scene layout (policy.scene_layout)
+        if "fixtures" in self.policy.needs():  # the env's layout (fusion.state.scene_layout)
             from mowm.sim.scenes import fixture_positions
 
             batch["fixtures"] = torch.from_numpy(fixture_positions(

@@ -1,15 +1,15 @@
-"""The privileged scene as object tokens (``policy.scene_tokens: objects`` of the ``state``
-diagnostic): one token per block and per fixture instead of one MLP over ``scene_obs``.
+"""The privileged scene as object tokens (``scene_tokens: objects`` of the ``state`` diagnostic,
+``policy.fusion.state``): one token per block and per fixture instead of one MLP over ``scene_obs``.
 
 Each object k of :data:`OBJECTS` becomes the feature vector [one-hot(k), pose, pose - TCP,
 state]: the three blocks their pose (xyz + Euler angles) and their position relative to the TCP
-(``robot_obs[:3]``) (with ``policy.scene_yaw`` also their yaw relative to the TCP's, see
+(``robot_obs[:3]``) (with ``scene_yaw`` also their yaw relative to the TCP's, see
 :func:`object_features`), the six fixtures their joint or light state (``scene_obs[0:6]``; their
-position is the scene's layout, which ``scene_obs`` does not hold: with ``policy.scene_layout``
-it comes in as ``fixtures``). The features are
-standardised (statistics of the training clips over all tokens), embedded by one shared MLP,
-modulated by the instruction (FiLM: ``h * (1 + scale(text)) + shift(text)``, so the token of
-the named block can differ from the others), and refined together with a robot token by
+position is the scene's layout, which ``scene_obs`` does not hold: with ``scene_layout`` it
+comes in as ``fixtures``). The features are standardised (statistics of the training clips
+over all tokens), embedded by one shared MLP, modulated by the instruction (FiLM:
+``h * (1 + scale(text)) + shift(text)``, so the token of the named block can differ from the
+others), and refined together with a robot token by
 :data:`LAYERS` self-attention blocks; the output is the robot token and the object tokens,
 [B, 1, 1 + K, D].
 
@@ -47,9 +47,9 @@ def object_features(scene_obs: torch.Tensor, robot_obs: torch.Tensor,
     With ``yaw`` each block token also gets sin and cos of 2 (block yaw - TCP yaw): the
     gripper's alignment with the block's sides (a parallel grasp repeats every pi), free of the
     wrap of both Euler angles at +-pi, which the expert's grasp yaws cross (mowm.sim.skills:
-    YAW_CENTER = 3 pi / 4, +- pi / 2). With ``fixtures`` [B, 6, 3] (``policy.scene_layout``)
-    each fixture token gets its position and its position relative to the TCP in the blocks'
-    pose slots (Euler angles 0)."""
+    YAW_CENTER = 3 pi / 4, +- pi / 2). With ``fixtures`` [B, 6, 3] (``scene_layout``) each
+    fixture token gets its position and its position relative to the TCP in the blocks' pose
+    slots (Euler angles 0)."""
     b, k = scene_obs.shape[0], len(OBJECTS)
     feats = scene_obs.new_zeros(b, k, FEATURES + (YAW_FEATURES if yaw else 0))
     feats[:, :, :k] = torch.eye(k, dtype=scene_obs.dtype, device=scene_obs.device)
@@ -80,7 +80,7 @@ def frame_fixtures(clips: Any) -> np.ndarray:
     index, meta = clips.index, clips.meta
     if "frame_scene" not in index:
         raise ValueError(f"{clips.path}: the clips index has no frame_scene (made before "
-                         "policy.scene_layout existed): rerun `mowm preprocess`")
+                         "policy.fusion.state.scene_layout existed): rerun `mowm preprocess`")
     names = [scene_of(n) for n in meta.get("scenes", [])]
     rows = index["frame_scene"]
     bad = sorted({int(r) for r in np.unique(rows)
@@ -88,7 +88,7 @@ def frame_fixtures(clips: Any) -> np.ndarray:
     if bad:
         raise ValueError(f"{clips.path}: frames outside the sim's scenes {sorted(SCENES)} "
                          f"(scene_info {[meta['scenes'][b] if b >= 0 else None for b in bad]}): "
-                         "policy.scene_layout needs the scene of every frame")
+                         "policy.fusion.state.scene_layout needs the scene of every frame")
     out = np.zeros((len(rows), len(FIXTURES), 3), np.float32)
     scene_obs = index["scene_obs"]
     for i, r in enumerate(rows):
@@ -126,7 +126,7 @@ class SceneObjects(nn.Module):
     def forward(self, scene_obs: torch.Tensor, robot_obs: torch.Tensor, text: torch.Tensor,
                 noise: float = 0.0, fixtures: torch.Tensor | None = None) -> torch.Tensor:
         if self.layout and fixtures is None:
-            raise ValueError("policy.scene_layout: the batch needs 'fixtures'")
+            raise ValueError("policy.fusion.state.scene_layout: the batch needs 'fixtures'")
         x = self.norm.normalize(object_features(scene_obs, robot_obs, self.yaw,
                                                 fixtures if self.layout else None))
         r = self.robot_norm.normalize(robot_obs[:, self.robot_dims])

@@ -94,7 +94,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
                       text, model.needs(), hashes=hashes, limit=cfg.eval_clips, tasks=tasks)
     targets = clip_targets(train.clips) if "target_obs" in model.needs() else None
     fixtures = None
-    if train.fixtures is not None:  # policy.scene_layout: those of the clips' current frames
+    if train.fixtures is not None:  # fusion.state.scene_layout: the clips' current frames'
         rows = train.clips.index["clip_frame_rows"][train.clips.clips, 0]
         fixtures = torch.from_numpy(train.fixtures[rows])
     model.fit_statistics(*clip_statistics(train.clips), target_obs=targets, fixtures=fixtures)

@@ -11,13 +11,21 @@ CHUNK, ACTION_DIM, STATE_DIM = 8, 7, 15
 DIMS = dict(c_low=C_LOW, c_latent=C_LATENT, d_text=D_TEXT, n_tokens=N_S, image_size=IMAGE)
 
 
+#: the `state` variant's own settings (policy.fusion.state), which tiny_cfg takes as keywords
+STATE_KEYS = ("scene_tokens", "scene_relative", "scene_text", "scene_yaw", "scene_layout")
+
+
 def tiny_cfg(**kw: object) -> PolicyConfig:
-    """Tiny sizes; eq. 7's epsilon target (the default profile's is ``sample``)."""
+    """Tiny sizes; eq. 7's epsilon target (the default profile's is ``sample``). Keywords of
+    :data:`STATE_KEYS` go to ``fusion.state``."""
+    state = {k: kw.pop(k) for k in STATE_KEYS if k in kw}
+    fusion: dict[str, object] = {"none": {"frame_channels": (8, 8)}}
+    if state:
+        fusion["state"] = state
     base: dict[str, object] = dict(dim=16, fusion_heads=2, head_width=16,
                                    head_depth=1, head_heads=2, diffusion_steps_train=20,
                                    diffusion_steps_sample=4, execute_steps=4,
-                                   prediction="epsilon",
-                                   fusion={"none": {"frame_channels": (8, 8)}})
+                                   prediction="epsilon", fusion=fusion)
     return PolicyConfig(**{**base, **kw})  # type: ignore[arg-type]
 
 

@@ -228,8 +228,9 @@ def test_none_needs_room_for_the_grid() -> None:
 
 
 def test_state_scene_relative_reads_the_tcp(cfg: PolicyConfig) -> None:
-    """policy.scene_relative: the blocks' positions relative to the TCP are inputs, so the
-    tokens change with robot_obs; without it they do not (and robot_obs is not needed)."""
+    """policy.fusion.state.scene_relative: the blocks' positions relative to the TCP are
+    inputs, so the tokens change with robot_obs; without it they do not (and robot_obs is not
+    needed)."""
     x = make_inputs()
     moved = {**x, "robot_obs": x["robot_obs"] + 1.0}
     plain = _build("state", tiny_cfg()).eval()
@@ -246,7 +247,7 @@ def test_state_scene_relative_reads_the_tcp(cfg: PolicyConfig) -> None:
 
 
 def test_state_scene_text_reads_the_instruction(cfg: PolicyConfig) -> None:
-    """policy.scene_text: the scene tokens depend on the instruction."""
+    """policy.fusion.state.scene_text: the scene tokens depend on the instruction."""
     x = make_inputs()
     f = _build("state", tiny_cfg(scene_text=True)).eval()
     assert "text_pooled" in f.needs()

@@ -3,6 +3,7 @@ params section."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -26,6 +27,7 @@ from tests.policy.policy_helpers import (
     CHUNK,
     DIMS,
     STATE_DIM,
+    STATE_KEYS,
     B,
     T,
     make_inputs,
@@ -45,7 +47,7 @@ def _policy(variant: str, cfg: PolicyConfig | None = None, seed: int = 0) -> Pol
     target = robot[:, :6] + torch.randn(32, 6, generator=g) * 0.01
     p.fit_statistics(actions, robot, torch.randn(32, 24, generator=g),
                      target if p.cfg.commanded_pose else None,
-                     torch.rand(32, 6, 3, generator=g) if p.cfg.scene_layout else None)
+                     torch.rand(32, 6, 3, generator=g) if "fixtures" in p.needs() else None)
     return p
 
 
@@ -134,20 +136,24 @@ def test_save_load_round_trip(name: str, opts: dict[str, bool], tmp_path: Path) 
     save_policy(p, tmp_path / name, extra={"latent_wm": "abc"})
     cfg = json.loads((tmp_path / name / CONFIG_FILE).read_text())
     assert cfg["variant"] == name and cfg["extra"] == {"latent_wm": "abc"}
-    assert cfg["fusion"] == ({"none": {"frame_channels": [8, 8]}} if name == "none" else {})
+    own = {k: v for k, v in opts.items() if k in STATE_KEYS}
+    assert cfg["fusion"] == ({"none": {"frame_channels": [8, 8]}} if name == "none" else
+                             {"state": {**dataclasses.asdict(p.fusion.settings)}}
+                             if name == "state" else {})
+    assert all(cfg["fusion"]["state"][k] == v for k, v in own.items())
     q = load_policy(tmp_path / name)
     assert not q.training and q.variant == name and q.extra == {"latent_wm": "abc"}
     assert torch.equal(q.action_norm.scale, p.action_norm.scale) and bool(q.state_norm.fitted)
     assert torch.equal(q.sample(batch, generator=torch.Generator().manual_seed(3)), want)
     assert q.fusion.settings == p.fusion.settings
-    assert all(getattr(q.cfg, k) == v for k, v in opts.items())
-    old = {k: v for k, v in cfg.items() if k not in ("prediction", "scene_relative")}
+    assert all(getattr(q.cfg, k) == v for k, v in opts.items() if k not in STATE_KEYS)
+    old = {k: v for k, v in cfg.items() if k != "prediction"}
     assert build_policy(old).cfg.prediction == "epsilon"  # saved before the key existed
-    assert not build_policy(old).cfg.scene_relative
-    if name == "none":  # saved before policy.fusion: the CNN's widths at the top level
+    if name in ("none", "state"):  # saved before policy.fusion: the variant's keys top-level
         older = {k: v for k, v in cfg.items() if k != "fusion"}
-        older["frame_channels"] = cfg["fusion"]["none"]["frame_channels"]
+        older.update(cfg["fusion"][name])
         assert build_policy(older).fusion.settings == p.fusion.settings
+        assert build_policy({**older, "fusion": {}}).fusion.settings == p.fusion.settings
     with pytest.raises(FileNotFoundError, match="no policy"):
         load_policy(tmp_path / "absent")
 
@@ -304,8 +310,10 @@ def test_scene_layout_reads_the_fixture_positions() -> None:
     with pytest.raises(ValueError, match="fixtures"):
         p.sample({k: v for k, v in b.items() if k != "fixtures"})
     assert "fixtures" not in _policy("state", tiny_cfg(scene_tokens="objects")).needs()
-    with pytest.raises(ParamsError, match="scene_layout"):
-        tiny_cfg(scene_layout=True)
+    with pytest.raises(ParamsError, match=r"policy\.fusion\.state: scene_layout"):
+        _policy("state", tiny_cfg(scene_layout=True))
+    with pytest.raises(ParamsError, match=r"policy\.fusion\.state: scene_text"):
+        _policy("state", tiny_cfg(scene_tokens="objects", scene_text=True))
 
 
 def test_object_tokens_bind_the_named_block() -> None:

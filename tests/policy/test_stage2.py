@@ -164,7 +164,8 @@ def test_scene_layout_policy_plans_from_the_envs_layout(stage2: Params, monkeypa
 
     monkeypatch.chdir(tmp_path)
     params = dataclasses.replace(stage2, policy=dataclasses.replace(
-        stage2.policy, scene_tokens="objects", scene_layout=True, variants=("state",),
+        stage2.policy, fusion={"state": {"scene_tokens": "objects", "scene_layout": True}},
+        variants=("state",),
         out=str(tmp_path / "policy")))
     train_policy(params, "state", progress=False, track=False)
     load_policies()

@@ -243,12 +243,7 @@ properties:
       state_noise: {type: number, minimum: 0}
       paraphrases: {type: boolean}
       angles: {type: string, enum: [raw, sincos]}
-      scene_relative: {type: boolean}
-      scene_text: {type: boolean}
-      scene_tokens: {type: string, enum: [mlp, objects]}
-      scene_yaw: {type: boolean}
       commanded_pose: {type: boolean}
-      scene_layout: {type: boolean}
       action_space: {type: string, enum: [relative, pose]}
       robot_state: {type: string, enum: [full, tcp]}
       instruction_snap: {type: boolean}

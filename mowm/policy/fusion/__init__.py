@@ -21,13 +21,13 @@ takes keyword arguments only,
 * ``scene_obs`` [B, 24]: the simulator's privileged scene state (CALVIN's layout), read only by
   the ``state`` diagnostic;
 * ``robot_obs`` [B, 15]: the raw robot state (the head reads it in every variant; a fusion
-  reads it only for ``state`` with ``policy.scene_relative``);
+  reads it only for ``state`` with ``policy.fusion.state.scene_relative``);
 * ``fixtures`` [B, 6, 3]: where the scene's fixtures are (mowm.sim.scenes.fixture_positions),
-  read only by ``state`` with ``policy.scene_layout``;
+  read only by ``state`` with ``policy.fusion.state.scene_layout``;
 
 and returns Phi_final [B, T', N_s, D] (D = ``cfg.dim``): T' = T for the variants that read a
 world model, T' = 1 for ``none`` (the current frame is one time step); ``out_tokens`` is its N_s
-(``n_tokens`` unless a variant sets its own, as ``state`` with ``policy.scene_tokens:
+(``n_tokens`` unless a variant sets its own, as ``state`` with ``policy.fusion.state.scene_tokens:
 objects``). The class attributes
 ``needs_pixel``, ``needs_latent``, ``needs_text``, ``needs_frame``, ``needs_scene``,
 ``needs_robot`` and ``needs_fixtures`` (set per instance where an option changes them) say

@@ -5,22 +5,23 @@ picture: the scene's ``scene_obs`` [B, 24] (doors, drawer, switches, lights, the
 blocks' poses; with ``policy.angles: sincos`` their Euler angles as sines and cosines),
 standardised with the training clips' statistics, goes through an MLP to
 ``N_s`` tokens [B, 1, N_s, D]; the robot state and the instruction reach the head as for every
-variant. Two options make the MLP's job easier (both off by default):
+variant. This variant's own settings are ``policy.fusion.state`` (:class:`StateFusion.Settings`).
+Two make the MLP's job easier (both off by default):
 
-* ``policy.scene_relative``: each block's position minus the TCP's (``robot_obs[:3]``), 9 more
+* ``scene_relative``: each block's position minus the TCP's (``robot_obs[:3]``), 9 more
   inputs: the reach to a block is then a function of one input each, not the difference of two;
-* ``policy.scene_text``: the instruction's pooled embedding, projected to ``TEXT_IN`` dims, is
+* ``scene_text``: the instruction's pooled embedding, projected to ``TEXT_IN`` dims, is
   an input of the MLP too, so the tokens can carry the named block's pose (the colour binding)
   instead of leaving the selection to the head's attention.
 
 Neither moved task success beyond the seed spread (experiments/results/policy_recipe.md,
-session 10: 0.049 and 0.098 against the default's 0.088 / 0.078). ``policy.scene_tokens:
-objects`` replaces the MLP by object tokens (:mod:`mowm.policy.scene_objects`: a token per block
+session 10: 0.049 and 0.098 against the default's 0.088 / 0.078). ``scene_tokens: objects``
+replaces the MLP by object tokens (:mod:`mowm.policy.scene_objects`: a token per block
 and fixture, text-modulated, with a robot token and self-attention; ``1 + K`` tokens instead of
 ``N_s``); the two options above do not apply to it. It fits new block layouts better (held-out
 R^2 0.68-0.73 against 0.43-0.52) and solves more starts with a training phrase, but it
 overfits the exact phrases (session 11 in experiments/results/policy_recipe.md; pair it with
-``policy.instruction_snap``). With ``policy.scene_layout`` the fixtures' tokens also get their
+``policy.instruction_snap``). With ``scene_layout`` the fixtures' tokens also get their
 positions in the scene (``fixtures``, from the sim's layout of the clip's scene), which
 ``scene_obs`` does not hold: without them the policy cannot know where the drawer or the
 button of the current scene is. The diagnostic bounds what
@@ -29,6 +30,8 @@ control, not vision or the world models.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -48,24 +51,46 @@ class StateFusion(Fusion):
 
     needs_scene = True
 
+    @dataclass(frozen=True)
+    class Settings:
+        """``policy.fusion.state``."""
+
+        scene_tokens: str = "mlp"  # mlp (one MLP on scene_obs) | objects (a token per block
+        # and fixture, text-modulated, with self-attention: mowm.policy.scene_objects)
+        scene_relative: bool = False  # mlp: the blocks' positions relative to the TCP as inputs
+        scene_text: bool = False  # mlp: the instruction as an input of the scene MLP
+        scene_yaw: bool = False  # objects: each block's yaw relative to the TCP's (sin, cos)
+        scene_layout: bool = False  # objects: the fixtures' positions in the clip's scene (the
+        # sim's layouts, mowm.sim.scenes) as inputs of their tokens
+
+        def __post_init__(self) -> None:
+            if self.scene_tokens not in ("mlp", "objects"):
+                raise ValueError(f"scene_tokens: {self.scene_tokens!r} is not mlp|objects")
+            for key in ("scene_yaw", "scene_layout"):
+                if getattr(self, key) and self.scene_tokens != "objects":
+                    raise ValueError(f"{key}: needs scene_tokens: objects")
+            for key in ("scene_relative", "scene_text"):
+                if getattr(self, key) and self.scene_tokens != "mlp":
+                    raise ValueError(f"{key}: needs scene_tokens: mlp")
+
     def build(self) -> None:
-        cfg, n_tokens, d_text = self.cfg, self.n_tokens, self.d_text
-        if cfg.scene_tokens == "objects":
+        cfg, own, n_tokens, d_text = self.cfg, self.settings, self.n_tokens, self.d_text
+        if own.scene_tokens == "objects":
             self.needs_robot = self.needs_text = True
-            self.needs_fixtures = cfg.scene_layout
+            self.needs_fixtures = own.scene_layout
             self.objects = SceneObjects(cfg.dim, d_text, cfg.fusion_heads, cfg.ffn_mult,
                                         cfg.dropout, robot_dims(cfg.robot_state, ROBOT_OBS_DIM),
-                                        yaw=cfg.scene_yaw, layout=cfg.scene_layout)
+                                        yaw=own.scene_yaw, layout=own.scene_layout)
             self.out_tokens = SceneObjects.tokens
             return
         self.objects = None
-        self.needs_robot, self.needs_text = cfg.scene_relative, cfg.scene_text
+        self.needs_robot, self.needs_text = own.scene_relative, own.scene_text
         self.angles = SCENE_ANGLES if cfg.angles == "sincos" else ()
-        width = SCENE_OBS_DIM + len(self.angles) + (9 if cfg.scene_relative else 0)
+        width = SCENE_OBS_DIM + len(self.angles) + (9 if own.scene_relative else 0)
         self.scene_norm = Normalizer(width, "meanstd")
         self.text_in = nn.Sequential(nn.LayerNorm(d_text), nn.Linear(d_text, TEXT_IN)) \
-            if cfg.scene_text else None
-        text = TEXT_IN if cfg.scene_text else 0
+            if own.scene_text else None
+        text = TEXT_IN if own.scene_text else 0
         self.mlp = nn.Sequential(nn.Linear(width + text, HIDDEN), nn.SiLU(),
                                  nn.Linear(HIDDEN, n_tokens * cfg.dim))
         self.pos = nn.Parameter(torch.randn(n_tokens, cfg.dim) * 0.02)
@@ -81,12 +106,12 @@ class StateFusion(Fusion):
             if robot_obs is None:
                 raise ValueError("fusion 'state' with scene_tokens: objects needs the training "
                                  "clips' robot_obs statistics")
-            if self.cfg.scene_layout and fixtures is None:
+            if self.settings.scene_layout and fixtures is None:
                 raise ValueError("fusion 'state' with scene_layout needs the training clips' "
                                  "fixture positions")
             self.objects.fit(scene_obs, robot_obs, fixtures)
             return
-        if self.cfg.scene_relative and robot_obs is None:
+        if self.settings.scene_relative and robot_obs is None:
             raise ValueError("fusion 'state' with scene_relative needs the training clips' "
                              "robot_obs statistics")
         self.scene_norm.fit(self._features(scene_obs, robot_obs))
@@ -96,7 +121,7 @@ class StateFusion(Fusion):
         """With ``policy.angles: sincos`` the blocks' Euler angles as sines and cosines; with
         ``scene_relative`` the blocks' positions relative to the TCP appended."""
         x = angle_features(scene_obs, self.angles) if self.angles else scene_obs
-        if self.cfg.scene_relative:
+        if self.settings.scene_relative:
             assert robot_obs is not None
             rel = [scene_obs[:, list(d)] - robot_obs[:, :3] for d in BLOCK_POS]
             x = torch.cat([x, *rel], dim=-1)
