@@ -41,9 +41,9 @@ tokens:
   grid: 16                 # ViT-g's 16 x 16 patch grid at 256 px, kept
   batch_size: 16
 latent_wm:                 # "a 24-layer transformer network with approximately 400M
-  width: 1024              # parameters" (the meta-device test counts them)
+  width: 1152              # parameters" (tests/test_paper_models.py counts 387M)
   depth: 24
-  heads: 16
+  heads: 16                # 72 channels each
   dropout: 0.0
   batch_size: 16           # global batch 16 (4 per GPU on 4 GPUs)
   steps: 22500             # 75 epochs of 300 steps
