@@ -118,6 +118,16 @@ ARMS: dict[str, str] = {
     "b256_lr1e-3_6000_obj_cmd_task": "steps: 6000, batch_size: 256, lr: 0.001, warmup: 100, "
                                      "scene_tokens: objects, commanded_pose: true, "
                                      "text: task",
+    # session 18: the same samples (384k clip draws) in more, smaller steps
+    "b128_lr1e-3_3000_obj_cmd_task": "steps: 3000, batch_size: 128, lr: 0.001, warmup: 100, "
+                                     "scene_tokens: objects, commanded_pose: true, "
+                                     "text: task",
+    "b64_lr1e-3_6000_obj_cmd_task": "steps: 6000, batch_size: 64, lr: 0.001, warmup: 100, "
+                                    "scene_tokens: objects, commanded_pose: true, "
+                                    "text: task",
+    "b64_lr1e-3_6000": "steps: 6000, batch_size: 64, lr: 0.001, warmup: 100",
+    "b64_lr1e-3_6000_cmd_task": "steps: 6000, batch_size: 64, lr: 0.001, warmup: 100, "
+                                "commanded_pose: true, text: task",
     "b256_lr1e-3_1500_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                              "text: task",
     "b256_lr1e-3_1500_cmd_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
