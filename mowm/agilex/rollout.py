@@ -79,12 +79,15 @@ def evaluate_agilex(params: Params, variant: str, out: str | Path | None = None,
     """Run (or resume) the evaluation of ``mowm_<variant>``, holding the folder's lock;
     returns the summary."""
     from mowm.paths import policy_dir
+    from mowm.policy import load_policy
     from mowm.policy.features import model_hash
+    from mowm.policy.planner import settings_tag
 
     cfg = params.agilex
     out = Path(out) if out is not None else agilex_eval_dir(params, variant)
+    where = policy_dir(params, variant)
     header = {"kind": "header", "policy": f"{POLICY_PREFIX}{variant}",
-              "model": model_hash(policy_dir(params, variant)),
+              "model": model_hash(where) + settings_tag(load_policy(where, "cpu"), params),
               "settings": {"tasks": list(cfg.tasks), "seeds": list(cfg.eval_seeds),
                            "episodes": cfg.eval_episodes, "ep_len": cfg.ep_len,
                            "execute": params.policy.execute_steps,

@@ -186,12 +186,14 @@ class Policy(SavedModel):
 
     @torch.no_grad()
     def sample(self, batch: Mapping[str, Any], generator: torch.Generator | None = None,
-               snap: bool = False) -> torch.Tensor:
+               snap: bool = False, steps: int | None = None) -> torch.Tensor:
         """An action chunk [B, chunk, action_dim] in raw action units (sampler of
-        ``policy.sampler``; call ``.eval()`` first); ``snap`` maps CALVIN's gripper entry onto
+        ``policy.sampler``, ``steps`` of it, default the trained ``diffusion_steps_sample``;
+        call ``.eval()`` first); ``snap`` maps CALVIN's gripper entry onto
         its exact +-1 (:func:`snap_gripper`; AgileX's continuous joints are left as sampled).
         Sampled poses (``policy.action_space: pose``) come back as relative actions."""
-        a = self.action_norm.unnormalize(self.head.sample(self.condition(batch), generator))
+        a = self.action_norm.unnormalize(self.head.sample(self.condition(batch), generator,
+                                                          steps))
         if self.pose:
             a = to_relative(a, batch["robot_obs"].to(a.dtype), batch["target_obs"].to(a.dtype))
         return snap_gripper(a) if snap and self.binary_gripper else a

@@ -102,10 +102,11 @@ class DiffusionHead(nn.Module):
         return F.mse_loss(self.denoise(noisy, k, self.encode_condition(cond)).float(), target)
 
     @torch.no_grad()
-    def sample(self, cond: HeadCondition, generator: torch.Generator | None = None
-               ) -> torch.Tensor:
-        """A normalised action chunk [B, chunk, A]: ``diffusion_steps_sample`` sampler steps
-        from Gaussian noise (deterministic for a seeded ``generator``)."""
+    def sample(self, cond: HeadCondition, generator: torch.Generator | None = None,
+               steps: int | None = None) -> torch.Tensor:
+        """A normalised action chunk [B, chunk, A]: ``steps`` sampler steps (default
+        ``diffusion_steps_sample``, the value it trained with) from Gaussian noise
+        (deterministic for a seeded ``generator``)."""
         memory = self.encode_condition(cond)
         b, dev = cond.batch_size, memory.device
         # the chunk stays fp32 through the sampler's steps under bf16 autocast (the denoiser's
@@ -113,7 +114,11 @@ class DiffusionHead(nn.Module):
         dtype = torch.promote_types(memory.dtype, torch.float32)
         a = torch.randn((b, self.chunk, self.action_dim), generator=generator, device=dev,
                         dtype=dtype)
-        self.sampler.set_timesteps(self.cfg.diffusion_steps_sample, device=dev)
+        steps = self.cfg.diffusion_steps_sample if steps is None else steps
+        if not 1 <= steps <= self.cfg.diffusion_steps_train:
+            raise ValueError(f"policy.diffusion_steps_sample: {steps} must be in "
+                             f"1..{self.cfg.diffusion_steps_train} (the trained schedule)")
+        self.sampler.set_timesteps(steps, device=dev)
         for t in self.sampler.timesteps:
             eps = self.denoise(a, t.expand(b).to(dev), memory).to(dtype)
             a = self.sampler.step(eps, t, a, generator=generator).prev_sample

@@ -13,7 +13,11 @@ positions. With
 ``policy.instruction_snap`` an unseen instruction is replaced by the nearest training one
 first (:mod:`mowm.policy.instructions`); a policy trained with ``policy.text: task`` reads the
 condition of the nearest training instruction's task (the world models still read the
-phrase). The sampler's noise is seeded from ``base.seed``, the
+phrase). The rollout's own settings come from the params, not the saved model, so a trained
+policy can be evaluated with others: ``policy.execute_steps`` (at most its chunk) and
+``policy.diffusion_steps_sample`` (the DDIM steps; the saved value is the one it trained
+with); a value other than the saved one is part of the results' identity (:func:`_factory`).
+The sampler's noise is seeded from ``base.seed``, the
 evaluation's sequences seed (a rollout seed, :mod:`mowm.eval.seeded`) and the robot state, so a
 chain's outcome does not depend on which worker runs it.
 
@@ -52,6 +56,26 @@ def variant_needs_images(variant: str) -> bool:
     return bool(f.needs_pixel or f.needs_latent or f.needs_frame)
 
 
+def inference_settings(policy: Any, params: Params, where: Any) -> tuple[int, int]:
+    """``(policy.execute_steps, policy.diffusion_steps_sample)`` of the params for ``policy``
+    (a loaded model saved at ``where``); an executed length beyond its chunk is an error."""
+    execute = params.policy.execute_steps
+    if execute > policy.chunk:
+        raise ValueError(f"policy.execute_steps: {execute} exceeds the action chunk "
+                         f"({policy.chunk}) of the policy in {where}")
+    return execute, params.policy.diffusion_steps_sample
+
+
+def settings_tag(policy: Any, params: Params) -> str:
+    """The rollout settings that differ from the ones ``policy`` saved (``""`` if none)."""
+    tag = ""
+    for key in ("execute_steps", "diffusion_steps_sample"):
+        value = getattr(params.policy, key)
+        if value != getattr(policy.cfg, key):
+            tag += f"+{key}={value}"
+    return tag
+
+
 class MoWMPlanner:
     """``reset()`` / ``step(obs, instruction) -> action`` over a trained policy."""
 
@@ -84,7 +108,8 @@ class MoWMPlanner:
             self.tasks = TaskConditions(self.wm.text, self.policy.extra["task_phrases"])
         self.precision = stage_precision(params.base, params.policy)
         self.device = device
-        self.execute = params.policy.execute_steps
+        self.execute, self.sample_steps = inference_settings(self.policy, params,
+                                                             policy_dir(params, variant))
         self.size = params.clips.image_size
         self.queue: list[np.ndarray] = []
 
@@ -128,7 +153,8 @@ class MoWMPlanner:
             batch["fixtures"] = torch.from_numpy(fixture_positions(
                 self.env.layout, np.asarray(obs["scene_obs"])))[None]
         with precision(self.precision, self.device):
-            chunk = self.policy.sample(batch, generator=self._generator(robot_obs), snap=True)
+            chunk = self.policy.sample(batch, generator=self._generator(robot_obs), snap=True,
+                                       steps=self.sample_steps)
         return chunk[0].float().cpu().numpy().astype(np.float64)
 
     def step(self, obs: dict, instruction: str) -> np.ndarray:
@@ -143,16 +169,18 @@ def _factory(variant: str) -> Callable[[Any, Params], MoWMPlanner]:
         return MoWMPlanner(env, params, variant)
 
     def identity(params: Params) -> str:
-        """What decides a chain besides the code: the trained policy's files (and whether
-        instructions are snapped). The policy is
-        loaded once here, so a broken one fails with its file named before any results file
-        is opened."""
+        """What decides a chain besides the code: the trained policy's files, whether
+        instructions are snapped, and the rollout settings that differ from the saved ones
+        (:func:`settings_tag`). The policy is loaded once here, so a broken one fails with its
+        file named before any results file is opened."""
         from mowm.policy import load_policy
         from mowm.policy.features import model_hash
 
-        load_policy(policy_dir(params, variant), "cpu")
+        where = policy_dir(params, variant)
+        policy = load_policy(where, "cpu")
+        inference_settings(policy, params, where)
         snap = "+instruction_snap" if params.policy.instruction_snap else ""
-        return model_hash(policy_dir(params, variant)) + snap
+        return model_hash(where) + snap + settings_tag(policy, params)
 
     make.needs_images = variant_needs_images(variant)  # type: ignore[attr-defined]
     make.identity = identity  # type: ignore[attr-defined]
@@ -163,4 +191,5 @@ def _factory(variant: str) -> Callable[[Any, Params], MoWMPlanner]:
 for _name in FUSIONS.names():
     POLICIES.register(f"{PREFIX}{_name}")(_factory(_name))
 
-__all__ = ["PREFIX", "MoWMPlanner", "commanded_pose", "variant_needs_images"]
+__all__ = ["PREFIX", "MoWMPlanner", "commanded_pose", "inference_settings", "settings_tag",
+           "variant_needs_images"]

@@ -45,6 +45,11 @@ def test_sample_shape_steps_and_range(sampler: str) -> None:
     assert a.shape == (3, CHUNK, ACTION_DIM) and torch.isfinite(a).all()
     assert len(calls) == cfg.diffusion_steps_sample
     assert a.abs().max() <= 1.0 + 1e-5  # the schedulers clip to the normalised range
+    calls.clear()  # another step count than the trained one (a rollout setting)
+    assert h.sample(_cond(cfg, b=3), steps=2).shape == (3, CHUNK, ACTION_DIM)
+    assert len(calls) == 2
+    with pytest.raises(ValueError, match="diffusion_steps_sample: 0 must be in"):
+        h.sample(_cond(cfg), steps=0)
 
 
 def test_sample_deterministic_with_generator(cfg: PolicyConfig) -> None:

@@ -322,3 +322,46 @@ def test_task_text_condition_trains_and_plans_on_the_tasks_condition(stage2: Par
     finally:
         env.close()
     assert (s["out"] / "model.safetensors").is_file()
+
+
+def test_rollout_settings_come_from_the_params_and_name_the_results(stage2: Params, tmp_path,
+                                                                    monkeypatch) -> None:
+    """policy.diffusion_steps_sample and policy.execute_steps are read at rollout: a trained
+    policy runs with other values, which enter the results' identity (so no resumed chain mixes
+    settings); an executed length beyond the chunk is refused with the key named."""
+    import dataclasses
+
+    from mowm.eval.policy import POLICIES, factory_identity, load_policies
+    from mowm.eval.worker import make_env
+    from mowm.policy.train import train_policy
+    from mowm.sim.language import EVAL_ANNOTATIONS
+
+    monkeypatch.chdir(tmp_path)
+    trained = dataclasses.replace(stage2, policy=dataclasses.replace(
+        stage2.policy, out=str(tmp_path / "policy")))
+    train_policy(trained, "none", progress=False, track=False)
+    load_policies()
+    factory = POLICIES.get("mowm_none")
+    same = factory_identity(factory, trained)
+    other = dataclasses.replace(trained, policy=dataclasses.replace(
+        trained.policy, diffusion_steps_sample=3, execute_steps=2))
+    assert factory_identity(factory, other) == (
+        same + "+execute_steps=2+diffusion_steps_sample=3")
+    env = make_env(other, "D", render=True)
+    try:
+        planner = factory(env, other)
+        steps = []
+        sample = planner.policy.sample
+        monkeypatch.setattr(planner.policy, "sample",
+                            lambda batch, **kw: steps.append(kw["steps"]) or sample(batch, **kw))
+        obs = env.reset()
+        for _ in range(3):  # 2 executed actions per chunk: the third step plans again
+            obs, _, _, _ = env.step(planner.step(obs, EVAL_ANNOTATIONS["open_drawer"]))
+        assert steps == [3, 3]
+    finally:
+        env.close()
+    chunk = planner.policy.chunk
+    long = dataclasses.replace(trained, policy=dataclasses.replace(
+        trained.policy, execute_steps=chunk + 1))
+    with pytest.raises(ValueError, match=rf"policy.execute_steps: {chunk + 1} exceeds"):
+        factory_identity(factory, long)
