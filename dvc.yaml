@@ -245,12 +245,14 @@ stages:
         - eval.scene
         - eval.chain_length
         - eval.workers
+        - eval.batch
         - eval.video_size
         - rollout.seeds
         - rollout.num_sequences
         - rollout.ep_len
         - rollout.videos
         - policy.execute_steps
+        - policy.diffusion_steps_sample
       outs:
         - results/eval/mowm_${item}_${eval.scene}:
             cache: false
@@ -273,9 +275,11 @@ stages:
         - sim
         - eval.chain_length
         - eval.workers
+        - eval.batch
         - eval.video_size
         - rollout
         - policy.execute_steps
+        - policy.diffusion_steps_sample
       outs:
         - results/eval/mowm_${item}_seen:
             cache: false
@@ -299,6 +303,7 @@ stages:
         - eval_tasks
         - eval.sequences_seed
         - policy.execute_steps
+        - policy.diffusion_steps_sample
       outs:
         - results/eval_tasks/mowm_${item}:
             cache: false

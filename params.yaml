@@ -59,6 +59,8 @@ eval:                      # CALVIN-protocol evaluation (`mowm eval`)
   num_sequences: 100
   scene: D
   workers: 2
+  batch: 1                 # chains a worker rolls out together, their chunks planned as one
+                           # batch (fixed blocks of consecutive chains: mowm.eval.lockstep)
   videos: 2                # mp4s of the first chains
   video_size: 128
   sequences_seed: 0
@@ -77,6 +79,7 @@ eval_tasks:                # `mowm eval-tasks`: single-task success (the per-tas
   starts: 1                # per task, the scenes in turn (34 starts)
   ep_len: 270
   workers: 2
+  batch: 1                 # starts a worker runs together in lockstep (as eval.batch)
 
 sim_report:                # `mowm sim report`: expert success per task and scene
   starts: 20

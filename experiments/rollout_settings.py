@@ -1,6 +1,9 @@
 """One trained policy, other rollout settings: single-task success against the sampler's DDIM
 steps (``policy.diffusion_steps_sample``) and the actions executed per chunk
 (``policy.execute_steps``), with the rollout's seconds (the planner is most of a rollout's cost).
+Both are params read at rollout (mowm.policy.planner), so the arm's model is used as saved;
+experiments/policy_sampling.py, from before that, edits a copy of the model's config (and can
+change the sampler itself, DDIM or DDPM).
 
 ``--arm-dir`` is an arm directory of experiments/policy_recipe.py (params.yaml, overlay.yaml and
 the trained ``models/policy``); each setting runs ``mowm eval-tasks`` there with one more overlay

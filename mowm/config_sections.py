@@ -119,9 +119,17 @@ class EvalConfig:
     num_sequences: int = 100
     scene: str = "D"
     workers: int = 2
+    # chains one worker rolls out together in lockstep, the planner sampling their chunks as
+    # one batch (mowm.eval.lockstep); chains are grouped in fixed blocks of consecutive
+    # indices, so an outcome depends on its block, never on the worker count
+    batch: int = 1
     videos: int = 2
     video_size: int = 128
     sequences_seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.batch < 1:
+            raise ParamsError(f"eval.batch: {self.batch} must be >= 1")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -155,6 +163,7 @@ class EvalTasksConfig:
     starts: int = 1  # per task (start k of task i on scenes[(i * starts + k) % len(scenes)])
     ep_len: int = 270
     workers: int = 2
+    batch: int = 1  # starts a worker runs together in lockstep (fixed blocks), as eval.batch
     phrase: str = "eval"  # eval: the held-out evaluation phrase | train: the task's first
     # training phrase (a diagnostic that takes language generalisation out)
 
@@ -163,6 +172,8 @@ class EvalTasksConfig:
 
         if self.phrase not in ("eval", "train"):
             raise ParamsError(f"eval_tasks.phrase: {self.phrase!r} is not eval|train")
+        if self.batch < 1:
+            raise ParamsError(f"eval_tasks.batch: {self.batch} must be >= 1")
 
         unknown = sorted(set(self.tasks or ()) - set(TASK_NAMES))
         if unknown:

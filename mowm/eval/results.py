@@ -18,10 +18,13 @@ from typing import IO, Any
 
 from mowm.io import hold_lock
 
-HEADER_KEYS = ("policy", "scene", "sequences", "ep_len", "chain_length", "code", "model", "oracle")
+HEADER_KEYS = ("policy", "scene", "sequences", "ep_len", "chain_length", "code", "model", "oracle",
+               "batch")
 """What makes two evaluations the same run: a results.jsonl resumes only under an equal header
 (``model``: the trained policy's identity, so a retrained policy never resumes the old chains;
-None for the expert; ``oracle``: ``sim.oracle``, the reading that judged the chains)."""
+None for the expert; ``oracle``: ``sim.oracle``, the reading that judged the chains; ``batch``:
+``eval.batch`` when above 1, since a chain's outcome depends on the block it is batched
+with)."""
 FILE_MODE = 0o644  # mkstemp's files are 0600
 
 

@@ -1,7 +1,9 @@
 """``mowm eval``: the CALVIN-protocol evaluator (long-horizon chains of five instructions).
 
 Chains come from the shared sequences file of the setting (:mod:`mowm.eval.chains`); worker
-processes ('spawn'), each with its own env and policy, roll them out (:mod:`mowm.eval.worker`);
+processes ('spawn'), each with its own env and policy, roll them out (:mod:`mowm.eval.worker`;
+with ``eval.batch`` > 1 in fixed blocks of that many chains, each block in lockstep with its
+chunks planned as one batch);
 the parent appends each finished chain to ``<out>/results.jsonl`` so a killed evaluation resumes
 where it stopped (:mod:`mowm.eval.results`), then writes the ``<out>/results.json`` summary. The
 first ``videos`` chains are recorded to ``<out>/videos/chain_XXXX.mp4``. Stdout ends with::
@@ -25,30 +27,34 @@ from typing import Any
 from tqdm import tqdm
 
 from mowm.config import Params
-from mowm.eval.chains import SEQUENCES_DIR, Chain, get_chains
+from mowm.eval.chains import SEQUENCES_DIR, get_chains
+from mowm.eval.lockstep import blocks
 from mowm.eval.policy import POLICIES, factory_identity, load_policies
 from mowm.eval.results import ResultsLog, atomic_write_json, summarize, summary_lines
-from mowm.eval.worker import ChainRunner, WorkerSpec, init_worker, run_chain
+from mowm.eval.worker import ChainRunner, WorkerSpec, init_worker, run_block
 from mowm.paths import eval_dir
 from mowm.provenance import machine, sources_digest
 
 MP_CONTEXT = "spawn"
 
 
-def _run_serial(spec: WorkerSpec, chains: Sequence[Chain], todo: Sequence[int]
-                ) -> Iterator[dict[str, Any]]:
+Block = list[tuple[int, Any, Any]]  # (index, initial state, tasks) of chains run together
+
+
+def _run_serial(spec: WorkerSpec, todo: Sequence[Block]) -> Iterator[dict[str, Any]]:
     runner = ChainRunner(spec)
     try:
-        for i in todo:
-            yield runner.run(i, *chains[i])
+        for block in todo:
+            yield from runner.run_block(block)
     finally:
         runner.close()
 
 
-def _run_pool(spec: WorkerSpec, chains: Sequence[Chain], todo: Sequence[int], workers: int
+def _run_pool(spec: WorkerSpec, todo: Sequence[Block], workers: int
               ) -> Iterator[dict[str, Any]]:
-    """Chains evaluated by ``workers`` processes, yielded as they finish. After a failure the
-    pending chains are cancelled, the running ones still delivered, then the error re-raised."""
+    """Blocks of chains evaluated by ``workers`` processes, their chains yielded as each block
+    finishes. After a failure the pending blocks are cancelled, the running ones still
+    delivered, then the error re-raised."""
     import torch
 
     ctx = multiprocessing.get_context(MP_CONTEXT)
@@ -57,19 +63,19 @@ def _run_pool(spec: WorkerSpec, chains: Sequence[Chain], todo: Sequence[int], wo
                              initargs=(spec, threads))
     error: BaseException | None = None
     try:
-        futures = [ex.submit(run_chain, i, *chains[i]) for i in todo]
+        futures = [ex.submit(run_block, block) for block in todo]
         for fut in as_completed(futures):
             try:
-                rec = fut.result()
+                recs = fut.result()
             except CancelledError:
                 continue
-            except BaseException as e:  # re-raised once the running chains are drained
+            except BaseException as e:  # re-raised once the running blocks are drained
                 if error is None:
                     error = e
                     for f in futures:
                         f.cancel()
                 continue
-            yield rec
+            yield from recs
     finally:
         ex.shutdown(wait=error is None, cancel_futures=True)
     if error is not None:
@@ -108,6 +114,8 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
     identity = factory_identity(factory, params)
     if identity is not None:
         header["model"] = identity
+    if ev.batch > 1:  # an outcome depends on the block it shares a batch with
+        header["batch"] = ev.batch
     spec = WorkerSpec(params=params, policy=policy, policy_module=factory.__module__,
                       scene=scene, ep_len=ev.ep_len, seed=ev.sequences_seed, videos=ev.videos,
                       video_size=ev.video_size, video_dir=str(out / "videos"))
@@ -117,13 +125,20 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
         if any(not 0 <= i < len(chains) for i in wanted):
             raise ValueError(f"chain indices outside the {len(chains)} chains of {seq_path}")
         todo = [i for i in wanted if i not in log.chains]
+        # chains run in fixed blocks of eval.batch; a block with a chain missing (a killed
+        # run) runs whole again, so each chain meets the batch it would have met, and only
+        # the missing chains are appended
+        todo_blocks = [[(i, *chains[i]) for i in b] for b in blocks(list(wanted), ev.batch)
+                       if any(i not in log.chains for i in b)]
         bar = tqdm(total=len(wanted), initial=len(wanted) - len(todo), unit="chain",
                    desc=f"eval {policy} {scene}", disable=not progress, file=sys.stderr)
-        n_workers = min(workers, len(todo))
-        records = (_run_serial(spec, chains, todo) if n_workers <= 1
-                   else _run_pool(spec, chains, todo, n_workers))
+        n_workers = min(workers, len(todo_blocks))
+        records = (_run_serial(spec, todo_blocks) if n_workers <= 1
+                   else _run_pool(spec, todo_blocks, n_workers))
         try:
             for rec in records:
+                if rec["index"] in log.chains:
+                    continue  # a finished chain of a block that ran again
                 log.append(rec)
                 done = log.chains.values()
                 bar.update(1)
@@ -133,7 +148,8 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
         finished = [log.chains[i] for i in sorted(log.chains) if i in wanted]
     summary = summarize(finished, ev.chain_length)
     summary.update(policy=policy, scene=scene, ep_len=ev.ep_len, chain_length=ev.chain_length,
-                   sequences=str(seq_path), workers=workers, resumed=len(wanted) - len(todo),
+                   sequences=str(seq_path), workers=workers, batch=ev.batch,
+                   resumed=len(wanted) - len(todo),
                    elapsed_s=round(time.perf_counter() - t0, 2),
                    chain_seconds=round(sum(r.get("seconds", 0.0) for r in finished), 2),
                    machine=machine())

@@ -13,6 +13,9 @@ a diagnostic without language generalisation) for up to ``eval_tasks.ep_len`` st
 the oracle (CALVIN's subtask rollout, :func:`mowm.eval.worker.rollout`). It is the finest
 signal of what a policy learned: a chain stops at its first failure, a task start does not.
 
+With ``eval_tasks.batch`` > 1 a worker holds that many envs and runs fixed blocks of that many
+consecutive starts in lockstep, the planner sampling their chunks as one batch
+(:mod:`mowm.eval.lockstep`; the set-ups run one after the other first).
 Every finished start is appended to ``<out>/results.jsonl`` (resumable, as ``mowm eval``);
 ``<out>/results.json`` holds the success rate per task (pooled over the scenes), per scene and
 over all starts (``task_success``, the mean of the per-task rates).
@@ -24,7 +27,7 @@ import argparse
 import multiprocessing
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Generator, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
@@ -33,6 +36,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mowm.config import Params
+from mowm.eval.lockstep import Request, blocks, run_lockstep, run_serial
 from mowm.eval.results import ResultsLog, atomic_write_json
 from mowm.sim.language import EVAL_ANNOTATIONS, TRAIN_ANNOTATIONS
 from mowm.sim.task_specs import TASK_NAMES
@@ -55,36 +59,45 @@ def task_jobs(scenes: Sequence[str], starts: int,
 
 
 class TaskRunner:
-    """An env per scene, the policy on it, the expert for set-ups; runs one start at a time."""
+    """``eval_tasks.batch`` slots, each an env (of the scene its start needs) with the policy on
+    it (views of one planner where it offers them), the expert for set-ups; runs one start, or
+    a block of starts in lockstep (:mod:`mowm.eval.lockstep`)."""
 
     def __init__(self, params: Params, policy: str, ep_len: int, seed: int) -> None:
         from mowm.eval.policy import load_policies
 
         load_policies()
         self.params, self.policy_name, self.ep_len, self.seed = params, policy, ep_len, seed
-        self.scene: str | None = None
-        self.env: Any = None
-        self.policy: Any = None
+        self.slots: list[tuple[str, Any, Any] | None] = [None] * params.eval_tasks.batch
+        self._planner: Any = None  # the first policy: later envs get views of it
         self._pools: dict[tuple[str, str], list] = {}
         self._cached: set[str] | None = None  # instructions of the text cache
 
-    def _open(self, scene: str) -> None:
+    def _open(self, slot: int, scene: str) -> tuple[Any, Any]:
+        """Slot ``slot``'s env and policy on ``scene`` (a new env when it held another)."""
         from mowm.eval.policy import POLICIES, factory_needs_images
         from mowm.eval.worker import make_env
 
-        if self.scene == scene:
-            return
-        self.close()
+        held = self.slots[slot]
+        if held is not None and held[0] == scene:
+            return held[1], held[2]
+        if held is not None:
+            held[1].close()
         factory = POLICIES.get(self.policy_name)
-        self.env = make_env(self.params, scene, factory_needs_images(factory))
-        self.policy = factory(self.env, self.params)
-        self.scene = scene
+        env = make_env(self.params, scene, factory_needs_images(factory))
+        if self._planner is not None and hasattr(self._planner, "view"):
+            policy = self._planner.view(env)
+        else:
+            policy = factory(env, self.params)
+            self._planner = self._planner or policy
+        self.slots[slot] = (scene, env, policy)
+        return env, policy
 
-    def _pool(self, task: str) -> list:
+    def _pool(self, scene: str, task: str) -> list:
         from mowm.sim.report import setup_chain
         from mowm.sim.sequences import valid_initial_states
 
-        key = (str(self.scene), task)
+        key = (scene, task)
         if key not in self._pools:
             chains = [(s, setup_chain(s, task)) for s in valid_initial_states()]
             shortest = min(len(c) for _, c in chains if c is not None)
@@ -107,42 +120,61 @@ class TaskRunner:
         return next((s for s in TRAIN_ANNOTATIONS[task] if s in self._cached),
                     TRAIN_ANNOTATIONS[task][0])
 
-    def run(self, index: int, scene: str, task: str, k: int) -> dict[str, Any]:
-        """One start of ``task`` on ``scene``; the record for ``results.jsonl``."""
-        from mowm.eval.worker import rollout
+    def start_steps(self, env: Any, index: int, scene: str, task: str, k: int
+                    ) -> Generator[Request, np.ndarray, dict[str, Any]]:
+        """One start of ``task`` on ``scene`` in ``env`` as a coroutine (the set-up runs before
+        its first request); returns the record for ``results.jsonl``."""
+        from mowm.eval.worker import subtask_steps
         from mowm.sim.expert import Expert
         from mowm.sim.report import run_task
         from mowm.sim.states import scene_obs_for_state
         from mowm.sim.tasks import Tasks
 
         t0 = time.perf_counter()
-        self._open(scene)
         oracle = Tasks(oracle=self.params.sim.oracle)
-        pool = self._pool(task)
+        pool = self._pool(scene, task)
         rng = np.random.default_rng([self.seed, SCENE_IDS[scene], TASK_NAMES.index(task), k])
         for attempt in range(MAX_SETUP_TRIES):  # noqa: B007 (recorded below)
             state, chain = pool[int(rng.integers(len(pool)))]
-            obs = self.env.reset(scene_obs=scene_obs_for_state(state, self.env.layout, rng))
-            expert = Expert(self.env)
-            if all(run_task(self.env, expert, oracle, t, self.ep_len)[0] for t in chain):
+            obs = env.reset(scene_obs=scene_obs_for_state(state, env.layout, rng))
+            expert = Expert(env)
+            if all(run_task(env, expert, oracle, t, self.ep_len)[0] for t in chain):
                 break
         else:
             return {"index": index, "scene": scene, "task": task, "start": k, "setup": chain,
                     "tasks": [task], "successes": [], "completed": 0, "steps": [],
                     "setup_failed": True, "seconds": round(time.perf_counter() - t0, 3)}
-        obs = self.env.get_obs()
+        obs = env.get_obs()
         phrase = self._phrase(task)
-        ok, n, _ = rollout(self.env, self.policy, task, obs, self.ep_len, oracle,
-                           instruction=phrase)
+        ok, n, _ = yield from subtask_steps(env, task, obs, self.ep_len, oracle,
+                                            instruction=phrase)
         return {"index": index, "scene": scene, "task": task, "start": k, "phrase": phrase,
                 "initial_state": dict(state), "setup": list(chain), "setup_tries": attempt + 1,
                 "tasks": [task], "successes": [ok], "completed": int(ok), "steps": [n],
                 "seconds": round(time.perf_counter() - t0, 3)}
 
+    def run(self, index: int, scene: str, task: str, k: int) -> dict[str, Any]:
+        """One start of ``task`` on ``scene``; the record for ``results.jsonl``."""
+        env, policy = self._open(0, scene)
+        return run_serial(self.start_steps(env, index, scene, task, k), policy)
+
+    def run_block(self, block: Sequence[Job]) -> list[dict[str, Any]]:
+        """Up to ``eval_tasks.batch`` starts together, one slot each; their records."""
+        if len(block) > len(self.slots):
+            raise ValueError(f"a block of {len(block)} starts for {len(self.slots)} slots")
+        if len(block) == 1:
+            return [self.run(*block[0])]
+        opened = [self._open(i, job[1]) for i, job in enumerate(block)]
+        return run_lockstep([self.start_steps(env, *job)
+                             for (env, _), job in zip(opened, block, strict=True)],
+                            [policy for _, policy in opened])
+
     def close(self) -> None:
-        if self.env is not None:
-            self.env.close()
-        self.env = self.policy = self.scene = None
+        for held in self.slots:
+            if held is not None:
+                held[1].close()
+        self.slots = [None] * len(self.slots)
+        self._planner = None
 
 
 _RUNNER: TaskRunner | None = None
@@ -156,31 +188,31 @@ def _init(params: Params, policy: str, ep_len: int, seed: int, threads: int) -> 
     _RUNNER = TaskRunner(params, policy, ep_len, seed)
 
 
-def _run(job: Job) -> dict[str, Any]:
+def _run(block: Sequence[Job]) -> list[dict[str, Any]]:
     assert _RUNNER is not None, "_run called in a process without _init"
-    return _RUNNER.run(*job)
+    return _RUNNER.run_block(block)
 
 
-def _records(params: Params, policy: str, ep_len: int, seed: int, todo: Sequence[Job],
+def _records(params: Params, policy: str, ep_len: int, seed: int, todo: Sequence[list[Job]],
              workers: int) -> Iterator[dict[str, Any]]:
     if workers <= 1:
         runner = TaskRunner(params, policy, ep_len, seed)
         try:
-            for job in todo:
-                yield runner.run(*job)
+            for block in todo:
+                yield from runner.run_block(block)
         finally:
             runner.close()
         return
     import torch
 
     threads = max(1, torch.get_num_threads() // workers)
-    # jobs are ordered by scene, so each worker mostly keeps its env; chunks keep that order
+    # jobs are ordered by scene, so each worker mostly keeps its envs
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init,
                              initargs=(params, policy, ep_len, seed, threads)) as ex:
-        futures = [ex.submit(_run, job) for job in todo]
+        futures = [ex.submit(_run, block) for block in todo]
         for fut in as_completed(futures):
-            yield fut.result()
+            yield from fut.result()
 
 
 def summarize_tasks(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -224,15 +256,23 @@ def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
     identity = factory_identity(factory, params)
     if identity is not None:
         header["model"] = identity
+    if cfg.batch > 1:  # a start's outcome depends on the block it is batched with
+        header["batch"] = cfg.batch
     jobs = task_jobs(cfg.scenes, cfg.starts, cfg.tasks)
     t0 = time.perf_counter()
     with ResultsLog(out / "results.jsonl", header) as log:
         todo = [j for j in jobs if j[0] not in log.chains]
+        # fixed blocks of eval_tasks.batch starts; one with a start missing runs whole again
+        # (each start meets the batch it would have met), only the missing are appended
+        todo_blocks = [b for b in blocks(jobs, cfg.batch)
+                       if any(j[0] not in log.chains for j in b)]
         bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="start",
                    desc=f"eval-tasks {policy}", disable=not progress, file=sys.stderr)
         try:
-            for rec in _records(params, policy, cfg.ep_len, params.base.seed, todo,
-                                min(cfg.workers, max(len(todo), 1))):
+            for rec in _records(params, policy, cfg.ep_len, params.base.seed, todo_blocks,
+                                min(cfg.workers, max(len(todo_blocks), 1))):
+                if rec["index"] in log.chains:
+                    continue  # a finished start of a block that ran again
                 log.append(rec)
                 bar.update(1)
         finally:

@@ -3,20 +3,25 @@
 Per subtask: ``policy.reset()``, ``start_info = env.get_info()``, then up to ``ep_len`` steps of
 ``env.step(policy.step(obs, EVAL_ANNOTATIONS[task]))``; the subtask succeeds as soon as the
 oracle reports it between ``start_info`` and the current info, and the chain stops at the first
-failure. Worker processes call :func:`init_worker` once and :func:`run_chain` per chain.
+failure. With ``eval.batch`` > 1 a worker holds that many envs and rolls out a block of chains
+in lockstep, the planner sampling their chunks as one batch (:mod:`mowm.eval.lockstep`).
+Worker processes call :func:`init_worker` once and :func:`run_block` per block.
 """
 
 from __future__ import annotations
 
 import importlib
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Generator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mowm.config import Params
 from mowm.eval.chains import initial_scene_obs
+from mowm.eval.lockstep import Request, run_lockstep, run_serial
 from mowm.eval.policy import POLICIES, Controller, factory_needs_images
 from mowm.eval.video import ChainVideo
 from mowm.sim.env import EnvConfig, PlayTableEnv
@@ -53,16 +58,18 @@ def video_path(video_dir: str | Path, index: int) -> Path:
     return Path(video_dir) / f"chain_{index:04d}.mp4"
 
 
-def rollout(env: PlayTableEnv, policy: Controller, task: str, obs: dict, ep_len: int, oracle: Tasks,
-            video: ChainVideo | None = None, label: str = "",
-            instruction: str | None = None) -> tuple[bool, int, dict]:
-    """CALVIN's subtask rollout: ``(success, steps taken, last obs)``; the policy gets the
-    task's evaluation phrase unless ``instruction`` names another."""
+def subtask_steps(env: PlayTableEnv, task: str, obs: dict, ep_len: int, oracle: Tasks,
+                  video: ChainVideo | None = None, label: str = "",
+                  instruction: str | None = None) -> Generator[Request, np.ndarray,
+                                                               tuple[bool, int, dict]]:
+    """CALVIN's subtask rollout as a coroutine (:mod:`mowm.eval.lockstep`): it yields
+    ``(obs, instruction, first)`` for each action and returns ``(success, steps taken, last
+    obs)``; the policy gets the task's evaluation phrase unless ``instruction`` names
+    another."""
     instruction = instruction or EVAL_ANNOTATIONS[task]
-    policy.reset()
     start_info = env.get_info()
     for step in range(1, ep_len + 1):
-        action = policy.step(obs, instruction)
+        action = yield obs, instruction, step == 1
         obs, _, _, info = env.step(action)
         if video is not None:
             video.capture(env, f"{label}{instruction}")
@@ -71,38 +78,60 @@ def rollout(env: PlayTableEnv, policy: Controller, task: str, obs: dict, ep_len:
     return False, ep_len, obs
 
 
+def rollout(env: PlayTableEnv, policy: Controller, task: str, obs: dict, ep_len: int, oracle: Tasks,
+            video: ChainVideo | None = None, label: str = "",
+            instruction: str | None = None) -> tuple[bool, int, dict]:
+    """CALVIN's subtask rollout (:func:`subtask_steps` driven by ``policy``): ``(success,
+    steps taken, last obs)``."""
+    return run_serial(subtask_steps(env, task, obs, ep_len, oracle, video, label, instruction),
+                      policy)
+
+
 class ChainRunner:
-    """An env and a policy that evaluate chains one after the other."""
+    """``batch`` envs (``eval.batch``) and a policy on each (views of one planner where it
+    offers them) that evaluate chains one after the other, or a block of up to ``batch`` chains
+    in lockstep (:mod:`mowm.eval.lockstep`)."""
 
     def __init__(self, spec: WorkerSpec):
         self.spec = spec
         importlib.import_module(spec.policy_module)
         factory = POLICIES.get(spec.policy)
         render = factory_needs_images(factory)
-        self.env = make_env(spec.params, spec.scene, render)
-        self.policy = factory(self.env, spec.params)
-        if getattr(self.policy, "needs_images", True) and not render:
-            self.env.close()  # the factory said no images but its policy wants them
-            self.env = make_env(spec.params, spec.scene, True)
-            self.policy = factory(self.env, spec.params)
+        batch = spec.params.eval.batch
+        self.envs = [make_env(spec.params, spec.scene, render)]
+        self.policies = [factory(self.envs[0], spec.params)]
+        if getattr(self.policies[0], "needs_images", True) and not render:
+            self.envs[0].close()  # the factory said no images but its policy wants them
+            render = True
+            self.envs = [make_env(spec.params, spec.scene, True)]
+            self.policies = [factory(self.envs[0], spec.params)]
+        for _ in range(batch - 1):
+            env = make_env(spec.params, spec.scene, render)
+            self.envs.append(env)
+            first = self.policies[0]
+            self.policies.append(first.view(env) if hasattr(first, "view")
+                                 else factory(env, spec.params))
+        self.env, self.policy = self.envs[0], self.policies[0]
         self.oracle = Tasks(oracle=spec.params.sim.oracle)
 
-    def run(self, index: int, state: Mapping[str, Any], tasks: Sequence[str]) -> dict[str, Any]:
-        """Evaluate chain ``index``; returns its record for ``results.jsonl``."""
+    def chain_steps(self, env: PlayTableEnv, index: int, state: Mapping[str, Any],
+                    tasks: Sequence[str]) -> Generator[Request, np.ndarray, dict[str, Any]]:
+        """Chain ``index`` on ``env`` as a coroutine; returns its record for
+        ``results.jsonl`` (``seconds``: from the start of the chain's block)."""
         t0 = time.perf_counter()
         spec = self.spec
-        scene_obs = initial_scene_obs(state, self.env.layout, spec.seed, index)
-        obs = self.env.reset(robot_obs=None, scene_obs=scene_obs)
+        scene_obs = initial_scene_obs(state, env.layout, spec.seed, index)
+        obs = env.reset(robot_obs=None, scene_obs=scene_obs)
         video = None
         if index < spec.videos:
             video = ChainVideo(video_path(spec.video_dir, index), spec.video_size)
-            video.capture(self.env, f"1/{len(tasks)} {EVAL_ANNOTATIONS[tasks[0]]}")
+            video.capture(env, f"1/{len(tasks)} {EVAL_ANNOTATIONS[tasks[0]]}")
         successes: list[bool] = []
         steps: list[int] = []
         try:
             for k, task in enumerate(tasks):
-                ok, n, obs = rollout(self.env, self.policy, task, obs, spec.ep_len, self.oracle,
-                                     video, f"{k + 1}/{len(tasks)} ")
+                ok, n, obs = yield from subtask_steps(env, task, obs, spec.ep_len, self.oracle,
+                                                      video, f"{k + 1}/{len(tasks)} ")
                 successes.append(ok)
                 steps.append(n)
                 if not ok:
@@ -120,9 +149,26 @@ class ChainRunner:
             record["video"] = str(video.close())
         return record
 
+    def run(self, index: int, state: Mapping[str, Any], tasks: Sequence[str]) -> dict[str, Any]:
+        """Evaluate chain ``index`` alone; returns its record for ``results.jsonl``."""
+        return run_serial(self.chain_steps(self.env, index, state, tasks), self.policy)
+
+    def run_block(self, block: Sequence[tuple[int, Mapping[str, Any], Sequence[str]]]
+                  ) -> list[dict[str, Any]]:
+        """Evaluate up to ``eval.batch`` chains ``(index, state, tasks)`` together (one env
+        each, their chunks planned as one batch); their records in order."""
+        if len(block) > len(self.envs):
+            raise ValueError(f"a block of {len(block)} chains for {len(self.envs)} envs")
+        if len(block) == 1:
+            return [self.run(*block[0])]
+        return run_lockstep([self.chain_steps(env, *item)
+                             for env, item in zip(self.envs, block, strict=False)],
+                            self.policies[:len(block)])
+
     def close(self) -> None:
-        """Disconnect the env."""
-        self.env.close()
+        """Disconnect the envs."""
+        for env in self.envs:
+            env.close()
 
 
 _RUNNER: ChainRunner | None = None
@@ -140,8 +186,9 @@ def init_worker(spec: WorkerSpec, threads: int | None = None) -> None:
     _RUNNER = ChainRunner(spec)
 
 
-def run_chain(index: int, state: Mapping[str, Any], tasks: Sequence[str]) -> dict[str, Any]:
-    """Process-pool task: evaluate one chain with this process's runner."""
+def run_block(block: Sequence[tuple[int, Mapping[str, Any], Sequence[str]]]
+              ) -> list[dict[str, Any]]:
+    """Process-pool task: evaluate a block of chains with this process's runner."""
     if _RUNNER is None:
-        raise RuntimeError("run_chain called in a process without init_worker")
-    return _RUNNER.run(index, state, tasks)
+        raise RuntimeError("run_block called in a process without init_worker")
+    return _RUNNER.run_block(block)

@@ -185,7 +185,8 @@ class Policy(SavedModel):
         return self.loss(batch)
 
     @torch.no_grad()
-    def sample(self, batch: Mapping[str, Any], generator: torch.Generator | None = None,
+    def sample(self, batch: Mapping[str, Any],
+               generator: torch.Generator | list[torch.Generator] | None = None,
                snap: bool = False, steps: int | None = None) -> torch.Tensor:
         """An action chunk [B, chunk, action_dim] in raw action units (sampler of
         ``policy.sampler``, ``steps`` of it, default the trained ``diffusion_steps_sample``;

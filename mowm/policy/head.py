@@ -102,18 +102,26 @@ class DiffusionHead(nn.Module):
         return F.mse_loss(self.denoise(noisy, k, self.encode_condition(cond)).float(), target)
 
     @torch.no_grad()
-    def sample(self, cond: HeadCondition, generator: torch.Generator | None = None,
+    def sample(self, cond: HeadCondition,
+               generator: torch.Generator | list[torch.Generator] | None = None,
                steps: int | None = None) -> torch.Tensor:
         """A normalised action chunk [B, chunk, A]: ``steps`` sampler steps (default
         ``diffusion_steps_sample``, the value it trained with) from Gaussian noise
-        (deterministic for a seeded ``generator``)."""
+        (deterministic for a seeded ``generator``; a list of B generators gives item i the
+        noise a batch of one would draw from the i-th, as batched rollouts need)."""
         memory = self.encode_condition(cond)
         b, dev = cond.batch_size, memory.device
         # the chunk stays fp32 through the sampler's steps under bf16 autocast (the denoiser's
         # matmuls run in bf16)
         dtype = torch.promote_types(memory.dtype, torch.float32)
-        a = torch.randn((b, self.chunk, self.action_dim), generator=generator, device=dev,
-                        dtype=dtype)
+        if isinstance(generator, list):
+            if len(generator) != b:
+                raise ValueError(f"head: {len(generator)} generators for a batch of {b}")
+            a = torch.cat([torch.randn((1, self.chunk, self.action_dim), generator=g,
+                                       device=dev, dtype=dtype) for g in generator])
+        else:
+            a = torch.randn((b, self.chunk, self.action_dim), generator=generator, device=dev,
+                            dtype=dtype)
         steps = self.cfg.diffusion_steps_sample if steps is None else steps
         if not 1 <= steps <= self.cfg.diffusion_steps_train:
             raise ValueError(f"policy.diffusion_steps_sample: {steps} must be in "

@@ -27,8 +27,9 @@ the model is ``<policy.out>/<profile>/<variant>/``.
 
 from __future__ import annotations
 
+import copy
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -122,40 +123,59 @@ class MoWMPlanner:
         seed = (self.params.base.seed * 1_000_003 + self.params.eval.sequences_seed) * 7_919
         return torch.Generator().manual_seed(seed + key)
 
+    def view(self, env: Any) -> MoWMPlanner:
+        """The same planner (its models shared) for another env, with its own chunk queue:
+        what a worker rolling out several chains at once holds per env."""
+        other = copy.copy(self)
+        other.env, other.queue = env, []
+        return other
+
     def plan(self, obs: dict, instruction: str) -> np.ndarray:
         """A fresh action chunk [chunk, 7] for ``obs`` under ``instruction``."""
+        return self.plan_many([self], [obs], [instruction])[0]
+
+    def plan_many(self, views: Sequence[MoWMPlanner], obs: Sequence[dict],
+                  instructions: Sequence[str]) -> list[np.ndarray]:
+        """A fresh chunk for each ``views[i]``'s env in ``obs[i]`` under ``instructions[i]``
+        (views of this planner: :meth:`view`), the world models and the policy run once on
+        the batch; each item's sampler noise is its own (:meth:`_generator`), so a batch of
+        one is :meth:`plan`."""
         from mowm.data.clips import resize_image
         from mowm.train.precision import precision
 
         if self.snap is not None:
-            instruction = self.snap(instruction)
+            instructions = [self.snap(x) for x in instructions]
+        robot_obs = [np.asarray(o["robot_obs"], dtype=np.float32) for o in obs]
 
-        robot_obs = np.asarray(obs["robot_obs"], dtype=np.float32)
+        def stack(arrays: Sequence[np.ndarray]) -> torch.Tensor:
+            return torch.from_numpy(np.stack([np.asarray(a, np.float32) for a in arrays]))
+
         batch: dict[str, torch.Tensor] = {}
         if self.needs_images:  # the camera is rendered only when read (LazyImages)
-            img = resize_image(np.asarray(obs["rgb_obs"]["rgb_static"]), self.size)
-            frame = torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1)[None].float()
-            frame = frame / 255
-            batch.update(self.wm.features(frame, [instruction]), frame=frame)
+            imgs = [resize_image(np.asarray(o["rgb_obs"]["rgb_static"]), self.size) for o in obs]
+            frame = torch.from_numpy(np.ascontiguousarray(np.stack(imgs))).permute(0, 3, 1, 2)
+            frame = frame.float() / 255
+            batch.update(self.wm.features(frame, list(instructions)), frame=frame)
         if "scene_obs" in self.policy.needs():
-            batch["scene_obs"] = torch.from_numpy(np.asarray(obs["scene_obs"], np.float32))[None]
+            batch["scene_obs"] = stack([o["scene_obs"] for o in obs])
         if self.tasks is not None:
-            batch["text_pooled"] = torch.from_numpy(self.tasks(instruction).copy())[None].to(
-                self.device)
+            batch["text_pooled"] = stack([self.tasks(x) for x in instructions]).to(self.device)
         else:
-            batch["text_pooled"] = self.wm.text_inputs([instruction])[2]
-        batch["robot_obs"] = torch.from_numpy(robot_obs)[None]
+            batch["text_pooled"] = self.wm.text_inputs(list(instructions))[2]
+        batch["robot_obs"] = stack(robot_obs)
         if "target_obs" in self.policy.needs():  # the pose the next relative action adds to
-            batch["target_obs"] = torch.from_numpy(commanded_pose(self.env))[None]
+            batch["target_obs"] = stack([commanded_pose(v.env) for v in views])
         if "fixtures" in self.policy.needs():  # the env's layout (fusion.state.scene_layout)
             from mowm.sim.scenes import fixture_positions
 
-            batch["fixtures"] = torch.from_numpy(fixture_positions(
-                self.env.layout, np.asarray(obs["scene_obs"])))[None]
+            batch["fixtures"] = stack([fixture_positions(v.env.layout,
+                                                         np.asarray(o["scene_obs"]))
+                                       for v, o in zip(views, obs, strict=True)])
+        gens = [self._generator(r) for r in robot_obs]
         with precision(self.precision, self.device):
-            chunk = self.policy.sample(batch, generator=self._generator(robot_obs), snap=True,
-                                       steps=self.sample_steps)
-        return chunk[0].float().cpu().numpy().astype(np.float64)
+            chunk = self.policy.sample(batch, generator=gens if len(gens) > 1 else gens[0],
+                                       snap=True, steps=self.sample_steps)
+        return list(chunk.float().cpu().numpy().astype(np.float64))
 
     def step(self, obs: dict, instruction: str) -> np.ndarray:
         """The next action of the current chunk (a new chunk when it is used up)."""

@@ -79,3 +79,24 @@ def test_training_phrase_diagnostic(tmp_path: Path) -> None:
 def test_unknown_task_is_one_clear_error() -> None:
     with pytest.raises(ParamsError, match="eval_tasks.tasks: unknown task"):
         _params(tasks=("fly_away",))
+
+
+def test_lockstep_blocks_across_scenes_give_the_experts_starts(tmp_path: Path) -> None:
+    """eval_tasks.batch 3 over two scenes: a block's slots open the env each start needs, and
+    the expert's starts (nothing batched) are those of the one-at-a-time run."""
+    kw = {"scenes": ("A", "B"), "tasks": ("open_drawer", "turn_on_led", "move_slider_left")}
+    one = evaluate_tasks(_params(**kw), "expert", tmp_path / "one", progress=False)
+    three = evaluate_tasks(_params(batch=3, **kw), "expert", tmp_path / "three",
+                           progress=False)
+
+    def starts(name: str) -> dict:
+        recs = read_jsonl(tmp_path / name / "results.jsonl")[0]
+        return {r["index"]: (r["scene"], r["task"], r["successes"], r["steps"])
+                for r in recs if r["kind"] == "chain"}
+
+    assert starts("one") == starts("three") and len(starts("one")) == 3
+    assert {s for s, *_ in starts("three").values()} == {"A", "B"}
+    assert one["per_task"] == three["per_task"]
+    assert read_jsonl(tmp_path / "three" / "results.jsonl")[0][0]["batch"] == 3
+    with pytest.raises(ParamsError, match="eval_tasks.batch: 0"):
+        _params(batch=0)

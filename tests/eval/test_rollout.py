@@ -208,3 +208,23 @@ def test_results_do_not_depend_on_workers(tmp_path: Path) -> None:
 
     assert outcome("pool") == outcome("serial")
     assert len(outcome("pool")) == 3
+
+
+def test_lockstep_blocks_give_the_expert_the_same_chains(tmp_path: Path) -> None:
+    """eval.batch 3: blocks of chains in lockstep, one env each; the expert's chains (it plans
+    per env, nothing batched) are those of the one-at-a-time run, and the header names the
+    batch."""
+    kw = {"num_sequences": 4, "sequences_dir": tmp_path / "seqs", "progress": False}
+    p = _params(ep_len=150, chain_length=2)
+    one = evaluate(p, workers=1, out=tmp_path / "one", **kw)
+    three = evaluate(dataclasses.replace(p, eval=dataclasses.replace(p.eval, batch=3)),
+                     workers=1, out=tmp_path / "three", **kw)
+
+    def outcome(name: str) -> dict:
+        recs = _chain_lines(tmp_path / name / "results.jsonl")
+        return {r["index"]: (r["tasks"], r["successes"], r["steps"]) for r in recs}
+
+    assert outcome("one") == outcome("three") and len(outcome("one")) == 4
+    assert one["avg_len"] == three["avg_len"] and three["batch"] == 3
+    assert read_jsonl(tmp_path / "three" / "results.jsonl")[0][0]["batch"] == 3
+    assert read_jsonl(tmp_path / "one" / "results.jsonl")[0][0]["batch"] is None

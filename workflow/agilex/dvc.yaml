@@ -285,6 +285,7 @@ stages:
         - base.seed
         - agilex
         - policy.execute_steps
+        - policy.diffusion_steps_sample
         - clips.image_size
       outs:
       - results/agilex/eval_agilex/mowm_${item}:
