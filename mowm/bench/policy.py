@@ -5,7 +5,9 @@ split into its parts, each timed on its own: ``pixel features`` (one UNet pass o
 ``latent rollout`` (E on the frame, then F's T-step rollout, eq. 2), ``fusion`` (eq. 4-6 or
 the variant's own) and ``denoising`` (the head's DDIM sampling, eq. 7). A variant pays only
 for the world models it reads. Per control step = per chunk / ``policy.execute_steps``. The
-last figures give each variant's step relative to ``pixel_only`` (VPP's cost). Each part runs
+last figures give each variant's step relative to ``pixel_only`` (VPP's cost), then (``--batch``
+B, default 8) a whole planning call for one env and for B envs at once, per env: what
+``eval.batch``'s lockstep rollouts buy (:mod:`mowm.eval.lockstep`). Each part runs
 in the precision the planner runs it in (world models: ``features.precision``; fusion and
 head: ``policy.precision``; else ``base.precision``), and each variant's chunk gives its FLOPs
 (``FlopCounterMode``) and the achieved GFLOP/s as a fraction of the bf16 ceiling measured in
@@ -47,11 +49,88 @@ def _models(params: Params) -> dict[str, Any]:
     return {"encoder": enc, "latent": latent, "pixel": pixel, "n_s": n_s}
 
 
+def _add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--batch", type=int, default=8,
+                   help="also time a whole planning call for this many envs at once, per env "
+                        "(eval.batch's lockstep rollouts; 1: skip)")
+
+
 @benchmark("policy", "planner latency per variant: pixel features, latent rollout, fusion, "
-                     "denoising")
+                     "denoising; batched planning per env", _add_arguments)
 def measure(args: argparse.Namespace, params: Params) -> list[Figure]:
     """All figures of ``mowm bench policy``."""
-    return planner_figures(args, params)[0]
+    figs, _ = planner_figures(args, params)
+    batch = int(getattr(args, "batch", 8))
+    if batch > 1:
+        figs += batched_figures(args, params, batch)
+    return figs
+
+
+def batched_figures(args: argparse.Namespace, params: Params, batch: int) -> list[Figure]:
+    """A whole planning call (the world models a variant reads, fusion and denoising) for one
+    env and for ``batch`` envs at once, per env: what ``eval.batch`` buys a rollout's planner
+    (:mod:`mowm.eval.lockstep`)."""
+    from mowm.encoders.vjepa import encode_frames
+    from mowm.policy import Policy
+    from mowm.train.precision import precision, stage_precision
+
+    wm_kind = stage_precision(params.base, params.features)
+    pol_kind = stage_precision(params.base, params.policy)
+    quick = bool(getattr(args, "quick", False))
+    seconds, repeats = (0.5, 2) if quick else (2.0, 3)
+    m = _models(params)
+    c, cfg = params.clips, params.policy
+    figs: list[Figure] = []
+    policies: dict[str, Any] = {}
+    for b in (1, batch):
+        frame = torch.rand(b, 3, c.image_size, c.image_size)
+        text = torch.randn(b, params.text.max_tokens, TEXT_DIM)
+        mask = torch.ones(b, params.text.max_tokens, dtype=torch.bool)
+
+        def world_models(streams: tuple[str, ...], frame=frame, text=text, mask=mask
+                         ) -> dict[str, torch.Tensor]:
+            out = {}
+            with precision(wm_kind):
+                if "phi_pixel" in streams:
+                    out["phi_pixel"] = m["pixel"].features(
+                        frame, text, mask, torch.Generator().manual_seed(0), shared_noise=True)
+                if "phi_latent" in streams:
+                    out["phi_latent"] = m["latent"].predict(
+                        encode_frames(m["encoder"], frame, params.tokens.grid), text, mask)
+            return out
+
+        with torch.no_grad():
+            feats = world_models(("phi_pixel", "phi_latent"))
+            for variant in cfg.variants:
+                if variant not in policies:
+                    pol = Policy(cfg, variant, c_low=feats["phi_pixel"].shape[-1],
+                                 c_latent=feats["phi_latent"].shape[-1], d_text=TEXT_DIM,
+                                 n_tokens=m["n_s"], image_size=c.image_size, T=c.T,
+                                 chunk=c.chunk_len).eval()
+                    pol.fit_statistics(torch.randn(64, 7), torch.randn(64, 15),
+                                       torch.randn(64, 24))
+                    policies[variant] = pol
+                pol = policies[variant]
+                streams = tuple(s for s in ("phi_pixel", "phi_latent") if s in pol.needs())
+                base = {"frame": frame, "text_pooled": torch.randn(b, TEXT_DIM),
+                        "robot_obs": torch.randn(b, 15), "scene_obs": torch.randn(b, 24)}
+                gens = [torch.Generator().manual_seed(i) for i in range(b)]
+
+                def plan(p=pol, st=streams, base=base, gens=gens) -> torch.Tensor:
+                    batch_in = {**base, **world_models(st)}
+                    with precision(pol_kind):
+                        return p.sample(batch_in, generator=gens if len(gens) > 1 else gens[0])
+
+                r = measure_rate(plan, seconds, repeats)
+                ms = 1e3 / r.median
+                figs.append(Figure(f"batched ({variant})", f"planning call, {b} env(s), per env",
+                                   ms / b, "ms", 1e3 / max(r.rates) / b, 1e3 / min(r.rates) / b,
+                                   repeats))
+    for variant in policies:
+        one, many = (f for f in figs if f.section == f"batched ({variant})")
+        figs.append(Figure(f"batched ({variant})", f"speed-up per env at batch {batch}",
+                           one.value / many.value, "x"))
+    return figs
 
 
 def planner_figures(args: argparse.Namespace, params: Params,
@@ -152,4 +231,4 @@ def planner_figures(args: argparse.Namespace, params: Params,
     return figs, chunk_of
 
 
-__all__ = ["measure", "planner_figures"]
+__all__ = ["batched_figures", "measure", "planner_figures"]
