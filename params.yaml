@@ -59,8 +59,9 @@ eval:                      # CALVIN-protocol evaluation (`mowm eval`)
   num_sequences: 100
   scene: D
   workers: 2
-  batch: 1                 # chains a worker rolls out together, their chunks planned as one
-                           # batch (fixed blocks of consecutive chains: mowm.eval.lockstep)
+  batch: 8                 # chains a worker rolls out together, their chunks planned as one
+                           # batch (fixed blocks of consecutive chains: mowm.eval.lockstep):
+                           # 2.1x faster seen chains for `concat`, 1.6x for `state` (README)
   videos: 2                # mp4s of the first chains
   video_size: 128
   sequences_seed: 0
@@ -79,7 +80,7 @@ eval_tasks:                # `mowm eval-tasks`: single-task success (the per-tas
   starts: 1                # per task, the scenes in turn (34 starts)
   ep_len: 270
   workers: 2
-  batch: 1                 # starts a worker runs together in lockstep (as eval.batch)
+  batch: 8                 # starts a worker runs together in lockstep (as eval.batch)
 
 sim_report:                # `mowm sim report`: expert success per task and scene
   starts: 20
@@ -210,10 +211,10 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
   eval_clips: 64
   threads: 1               # train-policy's torch threads (null: base.threads): two variants
                            # train at once on 2 cores
-  steps: 1500
-  batch_size: 256          # with lr 1e-3: the `state` policy fits its training clips with
-                           # R^2 0.72 after 3,000 steps, where batch 32 / lr 3e-4 reached 0.19
-                           # (experiments/results/policy_recipe.md)
+  steps: 6000              # 6,000 steps of batch 64: the same clip draws as 1,500 of 256;
+  batch_size: 64           # `state` task success 0.32 / 0.35 (two seeds) vs 0.26 / 0.09, for
+                           # 1.5x its training time, about the same for the image variants
+                           # (experiments/results/policy_recipe.md, session 18)
   lr: 0.001                # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05; 1e-3 for
                            # this short schedule (R^2 0.72 vs 0.57 at 3e-4, batch 256)
   final_lr: 0.0

@@ -122,7 +122,7 @@ class EvalConfig:
     # chains one worker rolls out together in lockstep, the planner sampling their chunks as
     # one batch (mowm.eval.lockstep); chains are grouped in fixed blocks of consecutive
     # indices, so an outcome depends on its block, never on the worker count
-    batch: int = 1
+    batch: int = 8
     videos: int = 2
     video_size: int = 128
     sequences_seed: int = 0
@@ -163,7 +163,7 @@ class EvalTasksConfig:
     starts: int = 1  # per task (start k of task i on scenes[(i * starts + k) % len(scenes)])
     ep_len: int = 270
     workers: int = 2
-    batch: int = 1  # starts a worker runs together in lockstep (fixed blocks), as eval.batch
+    batch: int = 8  # starts a worker runs together in lockstep (fixed blocks), as eval.batch
     phrase: str = "eval"  # eval: the held-out evaluation phrase | train: the task's first
     # training phrase (a diagnostic that takes language generalisation out)
 

@@ -125,10 +125,12 @@ class PolicyConfig(TrainSection):
     of ``variants``, trained on frozen world-model features."""
 
     out: str = "models/policy"  # <out>/<base.profile>/<variant>/
-    steps: int = 1500
-    # with lr 1e-3: the `state` policy fits its training clips with R^2 0.72 after 3,000
-    # steps, where batch 32 / lr 3e-4 reached 0.19 (experiments/results/policy_recipe.md)
-    batch_size: int = 256
+    # 6,000 steps of batch 64 (384k clip draws, as 1,500 of batch 256): the `state` policy's
+    # single-task success 0.32 / 0.35 (two seeds) against 0.26 / 0.09 at batch 256 x 1,500,
+    # for 1.5x its training time and about the same for the image variants
+    # (experiments/results/policy_recipe.md, session 18)
+    steps: int = 6000
+    batch_size: int = 64
     # paper 4.1, stage 2: AdamW, lr 1e-4, weight decay 0.05; the default profile uses lr 1e-3
     # for its short schedule (R^2 0.72 vs 0.57 at 3e-4, batch 256)
     lr: float = 1e-3

@@ -16,3 +16,5 @@ clips:
                            # (experiments/agilex_closed_loop.py)
 policy:                    # `state` reads CALVIN's scene_obs, which AgileX clips lack
   variants: [none, pixel_only, latent_only, cross_attn, concat, adaptive]
+  steps: 1500              # the recipe reports/agilex/table3.md was measured with (the CALVIN
+  batch_size: 256          # default moved to 6,000 x 64 after it; not measured on AgileX)
