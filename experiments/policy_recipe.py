@@ -128,6 +128,12 @@ ARMS: dict[str, str] = {
     "b64_lr1e-3_6000": "steps: 6000, batch_size: 64, lr: 0.001, warmup: 100",
     "b64_lr1e-3_6000_cmd_task": "steps: 6000, batch_size: 64, lr: 0.001, warmup: 100, "
                                 "commanded_pose: true, text: task",
+    # session 19: dropout in the denoiser against the image variants' overfit
+    "b64_lr1e-3_6000_drop0.1": "steps: 6000, batch_size: 64, lr: 0.001, warmup: 100, "
+                               "dropout: 0.1",
+    "b64_lr1e-3_6000_cmd_task_drop0.1": "steps: 6000, batch_size: 64, lr: 0.001, "
+                                        "warmup: 100, commanded_pose: true, text: task, "
+                                        "dropout: 0.1",
     "b256_lr1e-3_1500_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                              "text: task",
     "b256_lr1e-3_1500_cmd_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "

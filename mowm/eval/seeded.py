@@ -126,7 +126,9 @@ def evaluate_seeds(params: Params, policy: str, out: str | Path, *, split: str =
         per_seed[seed] = {**summarize(recs, params.eval.chain_length), "policy": policy,
                           "scene": ",".join(scenes),
                           "elapsed_s": sum(p["elapsed_s"] for p in parts),
-                          "chain_seconds": sum(p["chain_seconds"] for p in parts)}
+                          "chain_seconds": sum(p["chain_seconds"] for p in parts),
+                          "machine": next((p["machine"] for p in parts if p.get("machine")),
+                                          None)}
     summary = pool(params, per_seed, out, split)
     summary["wall_s"] = round(time.perf_counter() - t0, 2)
     atomic_write_json(out / "results.json", summary)

@@ -11,6 +11,7 @@ from pathlib import Path
 from mowm.config import ROOT, Params, load_params
 from mowm.eval.results import read_jsonl
 from mowm.eval.seeded import evaluate_seeds, seed_dir, seed_params
+from mowm.provenance import machine
 
 
 def _params(**rollout_kw: object) -> Params:
@@ -47,6 +48,7 @@ def test_seeds_pool_into_one_summary_and_resume(tmp_path: Path) -> None:
     lens = [r["avg_len"] for r in s["seeds"]]
     assert math.isclose(s["avg_len_seed_std"], statistics.stdev(lens), abs_tol=1e-4)
     assert json.loads((out / "results.json").read_text()) == s
+    assert s["machine"] == machine() and s["machine"]["cpu"]  # the report's provenance
     again = evaluate_seeds(p, "expert", out, sequences_dir=tmp_path / "seq", progress=False)
     per_seed = [json.loads((seed_dir(out, k) / "results.json").read_text()) for k in (0, 1)]
     assert all(r["resumed"] == 2 for r in per_seed)  # nothing rerun
