@@ -20,6 +20,12 @@ context, through :func:`fp32_sdpa`, which upcasts bf16 inputs, runs the fp32 ker
 the result back. That covers our own blocks and the libraries' (diffusers' attention processors
 and transformers' ``sdpa`` attention look the function up on ``torch.nn.functional`` at call
 time). Outside a ``bf16`` context the function is torch's own.
+
+Likewise ``torch.nn.functional.conv3d`` goes through :func:`fp32_conv3d`: on an AMD EPYC with
+AVX-512 BF16 (no AMX; torch 2.13) the bf16 weight gradient of a temporal convolution whose
+input is shallower than its kernel (diffusers' (3, 1, 1) temporal convs on clips of T = 2, 32
+or more channels) comes out NaN, where fp32 and depths >= 3 are fine; such a call runs in fp32
+(the smoke profile's pixel WM; the default profile's T = 4 is unchanged).
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ import torch.nn.functional as F
 from mowm.config_sections import PRECISIONS, BaseConfig
 
 _TORCH_SDPA = F.scaled_dot_product_attention
+_TORCH_CONV3D = F.conv3d
 _lock = threading.Lock()
 _depth = 0
 
@@ -69,12 +76,28 @@ def fp32_sdpa(query: torch.Tensor, key: torch.Tensor, value: torch.Tensor,
     return _TORCH_SDPA(query, key, value, *args, **kwargs)
 
 
+def fp32_conv3d(input: torch.Tensor, weight: torch.Tensor, *args: Any,
+                **kwargs: Any) -> torch.Tensor:
+    """torch's ``conv3d`` computed in fp32 on CPU when autocast would run it in bf16 and the
+    input is shallower than the kernel (the case whose bf16 weight gradient is NaN); otherwise
+    torch's own call, unchanged."""
+    if (input.device.type == "cpu" and torch.is_autocast_enabled("cpu")
+            and input.dim() == 5 and input.shape[2] < weight.shape[2]):
+        bias = kwargs.pop("bias", args[0] if args else None)
+        rest = args[1:] if args else ()
+        with torch.autocast("cpu", enabled=False):
+            return _TORCH_CONV3D(input.float(), weight.float(),
+                                 None if bias is None else bias.float(), *rest, **kwargs)
+    return _TORCH_CONV3D(input, weight, *args, **kwargs)
+
+
 @contextlib.contextmanager
-def _fp32_attention() -> Iterator[None]:
+def _fp32_kernels() -> Iterator[None]:
     global _depth
     with _lock:
         _depth += 1
         F.scaled_dot_product_attention = fp32_sdpa
+        F.conv3d = fp32_conv3d
     try:
         yield
     finally:
@@ -82,6 +105,7 @@ def _fp32_attention() -> Iterator[None]:
             _depth -= 1
             if _depth == 0:
                 F.scaled_dot_product_attention = _TORCH_SDPA
+                F.conv3d = _TORCH_CONV3D
 
 
 @contextlib.contextmanager
@@ -95,8 +119,9 @@ def precision(kind: str, device: torch.device | str = "cpu") -> Iterator[None]:
     with contextlib.ExitStack() as stack:
         stack.enter_context(torch.autocast(dev.type, dtype=torch.bfloat16))
         if dev.type == "cpu":
-            stack.enter_context(_fp32_attention())
+            stack.enter_context(_fp32_kernels())
         yield
 
 
-__all__ = ["PRECISIONS", "check_precision", "fp32_sdpa", "precision", "stage_precision"]
+__all__ = ["PRECISIONS", "check_precision", "fp32_conv3d", "fp32_sdpa", "precision",
+           "stage_precision"]

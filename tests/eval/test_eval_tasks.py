@@ -16,6 +16,7 @@ from mowm.eval.tasks import evaluate_tasks, summarize_tasks, task_jobs
 def _params(**kw: object) -> Params:
     p = load_params(ROOT / "params.yaml")
     cfg = dataclasses.replace(p.eval_tasks, **{"scenes": ("A",), "workers": 1, "starts": 1,
+                                                "batch": 1,  # one start at a time
                                                 "tasks": ("open_drawer", "place_in_slider"),
                                                 **kw})
     return dataclasses.replace(p, eval_tasks=cfg)

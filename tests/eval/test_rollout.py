@@ -27,7 +27,8 @@ HEADER = {"policy": "expert", "scene": "D", "sequences": "s.json", "ep_len": 10,
 
 def _params(**eval_kw: object) -> Params:
     p = load_params(ROOT / "params.yaml")
-    kw = {"chain_length": 1, "ep_len": 40, "videos": 0, "video_size": 64, **eval_kw}
+    kw = {"chain_length": 1, "ep_len": 40, "videos": 0, "video_size": 64, "batch": 1,
+          **eval_kw}  # batch 1: one chain at a time (params.yaml's default is 8)
     return dataclasses.replace(p, eval=dataclasses.replace(p.eval, **kw))
 
 
@@ -157,7 +158,8 @@ def test_video_of_the_first_chain(tmp_path: Path) -> None:
 
 def _cli(tmp_path: Path, *extra: str) -> list[str]:
     overlay = tmp_path / "overlay.yaml"
-    overlay.write_text("eval:\n  chain_length: 2\n  ep_len: 150\n  videos: 0\n")
+    # batch 1: each chain is appended as it ends, so a kill finds some chains done
+    overlay.write_text("eval:\n  chain_length: 2\n  ep_len: 150\n  videos: 0\n  batch: 1\n")
     return [sys.executable, "-m", "mowm.cli", "eval", "--params", str(ROOT / "params.yaml"),
             "--params", str(overlay), "--policy", "expert", "--scene", "D",
             "--num-sequences", "5", "--out", str(tmp_path / "out"), "--no-progress", *extra]

@@ -15,7 +15,7 @@ from torch import nn
 from mowm.config import ParamsError, load_params
 from mowm.train import Trainer, seed_everything
 from mowm.train.checkpoint import MODEL_FILE
-from mowm.train.precision import fp32_sdpa, precision, stage_precision
+from mowm.train.precision import fp32_conv3d, fp32_sdpa, precision, stage_precision
 
 sys.path.insert(0, str(Path(__file__).parent))
 from mlp_job import Regression, config, make_loss, make_model  # noqa: E402
@@ -47,6 +47,27 @@ def test_attention_is_restored_after_an_error_and_nested_contexts() -> None:
             assert F.scaled_dot_product_attention is fp32_sdpa  # the outer one still holds
             raise RuntimeError("boom")
     assert F.scaled_dot_product_attention is not fp32_sdpa
+    assert F.conv3d is not fp32_conv3d
+
+
+@pytest.mark.parametrize("depth", [2, 4])
+def test_bf16_temporal_conv_has_finite_gradients(depth: int) -> None:
+    """diffusers' (3, 1, 1) temporal conv under bf16: the weight gradient is finite and close to
+    fp32's at clip depth 2 too (there torch's bf16 kernel gives NaN on some CPUs, so it runs in
+    fp32); at depth 4 it stays bf16 (unchanged numbers)."""
+    torch.manual_seed(0)
+    conv = nn.Conv3d(32, 32, (3, 1, 1), padding=(1, 0, 0))
+    x = torch.randn(4, 32, depth, 8, 8)
+    conv(x).pow(2).mean().backward()
+    ref = conv.weight.grad.clone()
+    conv.weight.grad = None
+    with precision("bf16"):
+        y = conv(x)
+        assert F.conv3d is fp32_conv3d
+    assert y.dtype == (torch.float32 if depth < 3 else torch.bfloat16)
+    y.float().pow(2).mean().backward()
+    assert torch.isfinite(conv.weight.grad).all()
+    torch.testing.assert_close(conv.weight.grad, ref, atol=0.02 * ref.abs().max().item(), rtol=0)
 
 
 def test_fp32_sdpa_computes_in_fp32() -> None:
