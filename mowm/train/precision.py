@@ -83,8 +83,10 @@ def fp32_conv3d(input: torch.Tensor, weight: torch.Tensor, *args: Any,
     torch's own call, unchanged."""
     if (input.device.type == "cpu" and torch.is_autocast_enabled("cpu")
             and input.dim() == 5 and input.shape[2] < weight.shape[2]):
-        bias = kwargs.pop("bias", args[0] if args else None)
-        rest = args[1:] if args else ()
+        if "bias" in kwargs:
+            bias, rest = kwargs.pop("bias"), args
+        else:
+            bias, rest = (args[0], args[1:]) if args else (None, ())
         with torch.autocast("cpu", enabled=False):
             return _TORCH_CONV3D(input.float(), weight.float(),
                                  None if bias is None else bias.float(), *rest, **kwargs)
