@@ -134,6 +134,14 @@ ARMS: dict[str, str] = {
     "b64_lr1e-3_6000_cmd_task_drop0.1": "steps: 6000, batch_size: 64, lr: 0.001, "
                                         "warmup: 100, commanded_pose: true, text: task, "
                                         "dropout: 0.1",
+    # session 20: spatial-softmax keypoint tokens of the current frame (`none`)
+    "b64_lr1e-3_6000_kp32": "steps: 6000, batch_size: 64, lr: 0.001, warmup: 100, "
+                            "keypoints: 32",
+    "b64_lr1e-3_6000_kp32_cmd_task": "steps: 6000, batch_size: 64, lr: 0.001, warmup: 100, "
+                                     "keypoints: 32, commanded_pose: true, text: task",
+    "b64_lr1e-3_6000_kp32_aux1_cmd_task": "steps: 6000, batch_size: 64, lr: 0.001, "
+                                          "warmup: 100, keypoints: 32, aux_objects: 1.0, "
+                                          "commanded_pose: true, text: task",
     "b256_lr1e-3_1500_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                              "text: task",
     "b256_lr1e-3_1500_cmd_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
@@ -141,16 +149,20 @@ ARMS: dict[str, str] = {
 }
 FIT_CLIPS = 256
 #: the `state` variant's own settings: an arm names them flat, the overlay puts them under
-#: policy.fusion.state
-STATE_KEYS = ("scene_tokens", "scene_relative", "scene_text", "scene_yaw", "scene_layout")
+#: policy.fusion.state,
+#: and the `none` variant's (its frame encoder) under policy.fusion.none
+VARIANT_KEYS = {"state": ("scene_tokens", "scene_relative", "scene_text", "scene_yaw",
+                          "scene_layout"),
+                "none": ("frame_channels", "keypoints", "keypoint_channels", "aux_objects")}
 
 
 def arm_policy(arm: str) -> dict[str, Any]:
-    """The policy overlay of ``arm`` (:data:`ARMS`' flat keys, the state settings nested)."""
+    """The policy overlay of ``arm`` (:data:`ARMS`' flat keys, a variant's settings nested)."""
     policy = yaml.safe_load("{" + ARMS[arm] + "}")
-    state = {k: policy.pop(k) for k in STATE_KEYS if k in policy}
-    if state:
-        policy["fusion"] = {"state": state}
+    for variant, keys in VARIANT_KEYS.items():
+        own = {k: policy.pop(k) for k in keys if k in policy}
+        if own:
+            policy.setdefault("fusion", {})[variant] = own
     return policy
 
 

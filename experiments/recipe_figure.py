@@ -21,7 +21,8 @@ from typing import Any
 import yaml
 
 #: episodes per training scene of each run directory the rows name (its last component)
-EPISODES = {"r15": 20, "s17": 20, "s18": 20, "r15x4": 80}
+#: ("run": the fresh-clone default run of 77c2bd5 that sessions 19 and 20 trained arms on)
+EPISODES = {"r15": 20, "s17": 20, "s18": 20, "r15x4": 80, "run": 20}
 #: (panel title, variant, the arm's settings besides steps, batch and lr)
 PANELS = (("state (objects + commanded pose + task condition)", "state",
            {"scene_tokens": "objects", "commanded_pose": True, "text": "task"}),

@@ -111,6 +111,11 @@ class Policy(SavedModel):
         keys = ("text_pooled", "robot_obs") + (("target_obs",) if target else ())
         return (*own, *(k for k in keys if k not in own))
 
+    def train_needs(self) -> tuple[str, ...]:
+        """:meth:`needs` plus what only the fusion's auxiliary loss reads in training."""
+        own = self.needs()
+        return (*own, *(k for k in self.fusion.aux_inputs() if k not in own))
+
     def fit_statistics(self, actions: torch.Tensor, robot_obs: torch.Tensor,
                        scene_obs: torch.Tensor | None = None,
                        target_obs: torch.Tensor | None = None,
@@ -178,7 +183,9 @@ class Policy(SavedModel):
             raise ValueError("policy batch needs 'actions' for the loss")
         cond = self.condition(batch)
         labels = self.labels(batch["actions"], batch["robot_obs"], batch.get("target_obs"))
-        return self.head.loss(cond, self.action_norm.normalize(labels), generator=generator)
+        loss = self.head.loss(cond, self.action_norm.normalize(labels), generator=generator)
+        aux = self.fusion.aux_loss(batch.get("scene_obs")) if self.training else None
+        return loss if aux is None else loss + aux
 
     def forward(self, batch: Mapping[str, Any]) -> torch.Tensor:
         """The training loss (:meth:`loss`), so a DDP-wrapped policy syncs its gradients."""

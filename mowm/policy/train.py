@@ -89,7 +89,8 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     phrases = task_phrases(clips_split(params, "training")) if cfg.text == "task" else None
     tasks = TaskConditions(text, phrases) if phrases is not None else None
     train = PolicyClips(clips_split(params, "training"), features_dir(params, "training"), text,
-                        model.needs(), hashes=hashes, paraphrases=cfg.paraphrases, tasks=tasks)
+                        model.train_needs(), hashes=hashes, paraphrases=cfg.paraphrases,
+                        tasks=tasks)
     val = PolicyClips(clips_split(params, "validation"), features_dir(params, "validation"),
                       text, model.needs(), hashes=hashes, limit=cfg.eval_clips, tasks=tasks)
     targets = clip_targets(train.clips) if "target_obs" in model.needs() else None
