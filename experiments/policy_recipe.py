@@ -142,6 +142,10 @@ ARMS: dict[str, str] = {
     "b64_lr1e-3_6000_kp32_aux1_cmd_task": "steps: 6000, batch_size: 64, lr: 0.001, "
                                           "warmup: 100, keypoints: 32, aux_objects: 1.0, "
                                           "commanded_pose: true, text: task",
+    "b64_lr1e-3_6000_kp32_aux1_obj_cmd_task": "steps: 6000, batch_size: 64, lr: 0.001, "
+                                              "warmup: 100, keypoints: 32, aux_objects: 1.0, "
+                                              "perceived_objects: true, commanded_pose: true, "
+                                              "text: task",
     "b256_lr1e-3_1500_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                              "text: task",
     "b256_lr1e-3_1500_cmd_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
@@ -153,7 +157,8 @@ FIT_CLIPS = 256
 #: and the `none` variant's (its frame encoder) under policy.fusion.none
 VARIANT_KEYS = {"state": ("scene_tokens", "scene_relative", "scene_text", "scene_yaw",
                           "scene_layout"),
-                "none": ("frame_channels", "keypoints", "keypoint_channels", "aux_objects")}
+                "none": ("frame_channels", "keypoints", "keypoint_channels", "aux_objects",
+                         "perceived_objects")}
 
 
 def arm_policy(arm: str) -> dict[str, Any]:

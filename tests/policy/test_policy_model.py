@@ -139,7 +139,8 @@ def test_save_load_round_trip(name: str, opts: dict[str, bool], tmp_path: Path) 
     own = {k: v for k, v in opts.items() if k in STATE_KEYS}
     assert cfg["fusion"] == ({"none": {"frame_channels": [8, 8], "keypoints": 0,
                                        "keypoint_channels": [32, 32],
-                                       "aux_objects": 0.0}} if name == "none" else
+                                       "aux_objects": 0.0, "perceived_objects": False}}
+                             if name == "none" else
                              {"state": {**dataclasses.asdict(p.fusion.settings)}}
                              if name == "state" else {})
     assert all(cfg["fusion"]["state"][k] == v for k, v in own.items())

@@ -9,7 +9,10 @@ token grid of the world models' features, plus learned position embeddings; with
 place what the pooled grid cannot (a block is ~3 x 2 pixels), and with ``aux_objects: w`` an
 auxiliary training loss (w x MSE) in which a linear read-out of the keypoints predicts the
 frame's fixture states and block positions (privileged targets CALVIN's data has, used in
-training only: the policy still sees the frame alone). The output is
+training only: the policy still sees the frame alone); with ``perceived_objects`` that
+read-out's estimate of the scene also goes through the `state` variant's object tokens
+(:class:`~mowm.policy.scene_objects.SceneObjects`): a perceived state in the structure that
+made the privileged one learn. The output is
 **one time step**, [B, 1, N_s, D]: the current frame has no future, and the action head reads
 any number of steps (repeating the tokens T times would add no information).
 """
@@ -22,9 +25,10 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from mowm.policy.fusion import FUSIONS, Fusion, token_grid
+from mowm.policy.fusion import FUSIONS, ROBOT_OBS_DIM, SCENE_OBS_DIM, Fusion, token_grid
 from mowm.policy.keypoints import KeypointTokens
-from mowm.policy.normalize import Normalizer
+from mowm.policy.normalize import Normalizer, robot_dims
+from mowm.policy.scene_objects import SceneObjects
 
 #: scene_obs columns the auxiliary loss reads: the six fixture states, each block's x, y
 AUX_COLUMNS = (0, 1, 2, 3, 4, 5, 6, 7, 12, 13, 18, 19)
@@ -45,6 +49,8 @@ class FrameFusion(Fusion):
         keypoint_channels: tuple[int, ...] = (32, 32)  # their CNN (mowm.policy.keypoints)
         aux_objects: float = 0.0  # > 0: the weight of an auxiliary loss in training, the
         # keypoints -> the frame's objects (AUX_COLUMNS of scene_obs, standardised)
+        perceived_objects: bool = False  # also the `state` variant's object tokens of the
+        # read-out's estimate of scene_obs (mowm.policy.scene_objects; needs aux_objects)
 
         def __post_init__(self) -> None:
             if not self.frame_channels or min(self.frame_channels) < 1:
@@ -58,6 +64,8 @@ class FrameFusion(Fusion):
             if self.aux_objects < 0 or (self.aux_objects > 0 and not self.keypoints):
                 raise ValueError(f"aux_objects: {self.aux_objects} must be >= 0, and > 0 "
                                  "only with keypoints")
+            if self.perceived_objects and self.aux_objects <= 0:
+                raise ValueError("perceived_objects: needs aux_objects > 0 (its read-out)")
 
     def build(self) -> None:
         cfg, n_tokens, image_size = self.cfg, self.n_tokens, self.image_size
@@ -84,6 +92,14 @@ class FrameFusion(Fusion):
             self.aux_head = nn.Linear(2 * k, len(AUX_COLUMNS))
             self.aux_norm = Normalizer(len(AUX_COLUMNS), "meanstd")
         self._keypoints: torch.Tensor | None = None  # the last training forward's, for aux
+        self.objects = None
+        if self.settings.perceived_objects:
+            self.needs_robot = self.needs_text = True
+            # the estimate's other columns (block z, angles) are the training clips' means
+            self.register_buffer("scene_mean", torch.zeros(SCENE_OBS_DIM))
+            self.objects = SceneObjects(cfg.dim, self.d_text, cfg.fusion_heads, cfg.ffn_mult,
+                                        cfg.dropout, robot_dims(cfg.robot_state, ROBOT_OBS_DIM))
+            self.out_tokens += SceneObjects.tokens
 
     def aux_inputs(self) -> tuple[str, ...]:
         return ("scene_obs",) if self.settings.aux_objects > 0 else ()
@@ -97,6 +113,21 @@ class FrameFusion(Fusion):
                 raise ValueError("fusion 'none' with aux_objects needs the training clips' "
                                  "scene_obs")
             self.aux_norm.fit(scene_obs[:, list(AUX_COLUMNS)])
+        if self.objects is not None:
+            if robot_obs is None:
+                raise ValueError("fusion 'none' with perceived_objects needs the training "
+                                 "clips' robot_obs")
+            self.scene_mean.copy_(scene_obs.double().mean(0).to(self.scene_mean.dtype))
+            self.objects.fit(scene_obs, robot_obs)
+
+    def perceived_scene(self, keypoints: torch.Tensor) -> torch.Tensor:
+        """[B, K, 2] keypoints -> [B, 24]: the read-out's estimate of scene_obs (its
+        AUX_COLUMNS; the others the training mean), detached: the auxiliary loss alone trains
+        what it says."""
+        est = self.aux_norm.unnormalize(self.aux_head(keypoints.flatten(1).float())).detach()
+        out = self.scene_mean.expand(est.shape[0], -1).clone()
+        out[:, list(AUX_COLUMNS)] = est.to(out.dtype)
+        return out
 
     def aux_loss(self, scene_obs: torch.Tensor | None) -> torch.Tensor | None:
         """``aux_objects`` x MSE of the keypoints' linear read-out against the standardised
@@ -118,4 +149,8 @@ class FrameFusion(Fusion):
             tokens, xy = self.keypoints(frame)
             self._keypoints = xy if self.training else None
             x = torch.cat([x, tokens.to(x.dtype)], dim=1)
+            if self.objects is not None:
+                obj = self.objects(self.perceived_scene(xy), inputs["robot_obs"],
+                                   inputs["text_pooled"])[:, 0]
+                x = torch.cat([x, obj.to(x.dtype)], dim=1)
         return x.unsqueeze(1)
