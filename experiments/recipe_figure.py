@@ -4,10 +4,12 @@ size and data size, from the committed arm rows of experiments/policy_recipe.py.
 Each point is one arm and training seed (``task_success`` over the 102 starts of ``mowm
 eval-tasks`` with 3 starts per task); its data size comes from the arm's run directory
 (:data:`EPISODES`). Panels: the privileged ``state`` reference (objects + commanded pose + the
-task condition) and the image variants at the default recipe's settings (``concat``, ``none``).
+task condition) and ``concat`` against steps, then every arm at the default recipe (6,000 steps
+of batch 64, the default data) by variant and settings.
 
     python experiments/recipe_figure.py --rows experiments/results/policy_recipe17.jsonl \\
-        experiments/results/policy_recipe18.jsonl \\
+        experiments/results/policy_recipe18.jsonl experiments/results/policy_recipe19.jsonl \\
+        experiments/results/policy_recipe20.jsonl \\
         --out experiments/results/figures/recipe_task_success.png
 """
 
@@ -26,8 +28,11 @@ EPISODES = {"r15": 20, "s17": 20, "s18": 20, "r15x4": 80, "run": 20}
 #: (panel title, variant, the arm's settings besides steps, batch and lr)
 PANELS = (("state (objects + commanded pose + task condition)", "state",
            {"scene_tokens": "objects", "commanded_pose": True, "text": "task"}),
-          ("concat (the default recipe)", "concat", {}),
-          ("none (the default recipe)", "none", {}))
+          ("concat (the default recipe)", "concat", {}))
+#: the last panel: every arm at the default 6,000 steps of batch 64 on the default data, by
+#: variant and settings (what each input and condition adds at the same recipe)
+SHORT = {"commanded_pose": "cmd", "text": "task", "scene_tokens": "objects",
+         "keypoints": "kp", "aux_objects": "aux", "perceived_objects": "perceived obj."}
 RECIPE_KEYS = ("steps", "batch_size", "lr", "warmup")
 
 
@@ -50,6 +55,21 @@ def points(rows: list[dict[str, Any]], variant: str, extra: dict[str, Any]
     return sorted(out)
 
 
+def at_default(rows: list[dict[str, Any]]) -> list[tuple[str, float]]:
+    """``(label, task success)`` of every row at 6,000 steps x batch 64 on 20 episodes."""
+    out = []
+    for r in rows:
+        policy = yaml.safe_load("{" + r["policy"] + "}")
+        if (r.get("task_success") is None or policy.get("steps") != 6000
+                or policy.get("batch_size") != 64
+                or EPISODES.get(Path(r["run_dir"]).name) != 20):
+            continue
+        extra = [SHORT.get(k, k) for k, v in policy.items() if k not in RECIPE_KEYS and v]
+        out.append((" + ".join([r["variant"], *extra]) + f" (s{r['seed']})",
+                    float(r["task_success"])))
+    return sorted(out, key=lambda x: x[1])
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--rows", nargs="+", type=Path, required=True)
@@ -61,10 +81,11 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     rows = [json.loads(x) for f in args.rows for x in f.read_text().splitlines() if x.strip()]
-    fig, axes = plt.subplots(1, len(PANELS), figsize=(5 * len(PANELS), 4), sharey=True)
+    fig, axes = plt.subplots(1, len(PANELS) + 1, figsize=(5 * len(PANELS) + 7, 4.5),
+                             gridspec_kw={"width_ratios": [1] * len(PANELS) + [1.6]})
     markers = {64: "o", 128: "s", 256: "^"}
     colors = {20: "tab:blue", 80: "tab:orange"}
-    for ax, (title, variant, extra) in zip(axes, PANELS, strict=True):
+    for ax, (title, variant, extra) in zip(axes[:-1], PANELS, strict=True):
         seen: set[tuple[int, int]] = set()
         for steps, batch, episodes, seed, success in points(rows, variant, extra):
             label = f"batch {batch}, {episodes} episodes / scene"
@@ -80,7 +101,17 @@ def main() -> None:
         ax.grid(alpha=0.3)
         if seen:
             ax.legend(fontsize=7)
+        ax.set_ylim(0, 0.6)
     axes[0].set_ylabel("single-task success (102 starts, seen scenes)")
+    bars = at_default(rows)
+    ax = axes[-1]
+    ax.barh(range(len(bars)), [b for _, b in bars], color="tab:blue")
+    ax.set_yticks(range(len(bars)), [label for label, _ in bars], fontsize=7)
+    ax.set_xlabel("single-task success (102 starts), 6,000 steps x batch 64")
+    ax.set_title("every arm at the default recipe, default data", fontsize=9)
+    ax.grid(alpha=0.3, axis="x")
+    for label, b in bars:
+        print(f"{label:60} {b:.3f}")
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=120)
