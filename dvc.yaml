@@ -210,6 +210,7 @@ stages:
         - mowm/policy/features.py
         - mowm/policy/head.py
         - mowm/policy/instructions.py
+        - mowm/policy/keypoints.py
         - mowm/policy/normalize.py
         - mowm/policy/scene_objects.py
         - mowm/policy/train.py

@@ -178,7 +178,8 @@ class Policy(SavedModel):
 
     def loss(self, batch: Mapping[str, Any],
              generator: torch.Generator | None = None) -> torch.Tensor:
-        """eq. 7 on the batch's normalised ``actions`` [B, chunk, 7]."""
+        """eq. 7 on the batch's normalised ``actions`` [B, chunk, 7], plus in training the
+        fusion's auxiliary loss where it has one (:meth:`Fusion.aux_loss`)."""
         if batch.get("actions") is None:
             raise ValueError("policy batch needs 'actions' for the loss")
         cond = self.condition(batch)

@@ -1,6 +1,7 @@
 """The AgileX branch through the stages (smoke sizes): HDF5 episodes -> clips with 14-d,
 30-step chunks -> text, encoder, tokens, both world models, features -> policies whose
-offline action error is measured; the `state` variant, which needs a scene state, is refused."""
+offline action error is measured; the `state` variant, which needs a scene state, is refused,
+and so is `none` with the auxiliary object loss, whose targets are one."""
 
 from __future__ import annotations
 
@@ -51,6 +52,13 @@ def test_policies_train_on_joint_chunks(branch: tuple[Path, list[str]],
         assert json.dumps(cfg).count('"action_dim": 14') == 1 and '"chunk": 30' in json.dumps(cfg)
     assert main(["train-policy", "--variant", "state", *args, "--no-progress"]) == 1
     assert "reads scene_obs" in capsys.readouterr().err
+    aux = tmp / "aux.yaml"  # the auxiliary object loss's targets are scene_obs too
+    aux.write_text("policy: {fusion: {none: {keypoints: 4, aux_objects: 1.0}}}\n")
+    assert main(["train-policy", "--variant", "none", *args, "--params", str(aux),
+                 "--no-progress"]) == 1
+    assert "policy.fusion.none.aux_objects" in capsys.readouterr().err
+    assert not (tmp / "policy" / "agilex_smoke" / "none" / "model_config.json").read_text() \
+        .count('"keypoints": 4')
 
 
 def test_eval_agilex_resumes_and_table3(branch: tuple[Path, list[str]],

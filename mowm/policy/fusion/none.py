@@ -142,7 +142,8 @@ class FrameFusion(Fusion):
         return self.settings.aux_objects * torch.nn.functional.mse_loss(pred.float(), target)
 
     def fuse(self, **inputs: torch.Tensor) -> torch.Tensor:
-        """[B, 3, H, W] in [0, 1] -> [B, 1, N_s, D]."""
+        """[B, 3, H, W] in [0, 1] (+ robot_obs, text_pooled with perceived_objects) ->
+        [B, 1, out_tokens, D]: the grid's N_s tokens, then the keypoints', then the objects'."""
         frame = inputs["frame"] * 2.0 - 1.0
         x = self.cnn(frame).flatten(2).transpose(1, 2) + self.pos  # [B, N_s, D]
         if self.keypoints is not None:
