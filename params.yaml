@@ -188,6 +188,8 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
   fusion: {}               # a variant's own settings, policy.fusion.<variant>.<key>, declared
                            # with their defaults in the variant's file (mowm.policy.fusion;
                            # `none`: frame_channels, its current-frame CNN's widths)
+  perception: {}           # a frame front-end for any image variant (mowm.policy.perception;
+                           # keypoints, aux_objects, perceived_objects); {}: off (the paper's)
   head: transformer        # eps_theta: transformer (a token per action) | mlp (FiLM MLP)
   head_width: 128          # the denoiser's width
   head_depth: 3

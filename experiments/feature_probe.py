@@ -17,7 +17,7 @@ Representations (all of the clip's first frame, ``clip_frame_rows[:, 0]``):
     python experiments/feature_probe.py --run-dir <run> \
         --out experiments/results/feature_probe.jsonl
 
-With ``--policy <model dir>`` (a `none` policy trained with ``policy.fusion.none.aux_objects``)
+With ``--policy <model dir>`` (a policy trained with ``policy.perception.aux_objects``)
 the row is instead its own auxiliary read-out of the keypoints: R^2 per target on every
 fifth training frame (``train``: frames it trained on, a fit) and on scene D (``unseen``).
 
@@ -87,7 +87,7 @@ def policy_readout(run: Path, profile: str, model: Path) -> dict:
     import torch
 
     from mowm.policy import load_policy
-    from mowm.policy.fusion.none import AUX_COLUMNS
+    from mowm.policy.perception import AUX_COLUMNS
 
     torch.set_num_threads(1)
     p = load_policy(model)
@@ -104,9 +104,9 @@ def policy_readout(run: Path, profile: str, model: Path) -> dict:
         with torch.no_grad():
             for i in range(0, len(rows), 256):
                 f = torch.from_numpy(np.asarray(frames[rows[i:i + 256]])).permute(0, 3, 1, 2)
-                _, xy = p.fusion.keypoints(f.float() / 127.5 - 1.0)
-                z = p.fusion.aux_head(xy.flatten(1))
-                out.append(p.fusion.aux_norm.unnormalize(z).numpy())
+                _, xy = p.perception.keypoints(f.float() / 127.5 - 1.0)
+                z = p.perception.aux_head(xy.flatten(1))
+                out.append(p.perception.aux_norm.unnormalize(z).numpy())
         pred, y = np.concatenate(out), idx["scene_obs"][rows][:, cols]
         key = "train" if split == "training" else "unseen"
         for name, c in (("slider", [0]), ("drawer", [1]), ("red_xy", [6, 7]),
@@ -121,7 +121,7 @@ def main() -> None:
     ap.add_argument("--profile", default="default")
     ap.add_argument("--reps", nargs="+", default=["raw16", "raw32", "tokens", "phi_latent",
                                                    "phi_pixel"])
-    ap.add_argument("--policy", type=Path, help="a `none` policy with aux_objects")
+    ap.add_argument("--policy", type=Path, help="a policy with policy.perception.aux_objects")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     if args.policy is not None:

@@ -157,17 +157,22 @@ FIT_CLIPS = 256
 #: and the `none` variant's (its frame encoder) under policy.fusion.none
 VARIANT_KEYS = {"state": ("scene_tokens", "scene_relative", "scene_text", "scene_yaw",
                           "scene_layout"),
-                "none": ("frame_channels", "keypoints", "keypoint_channels", "aux_objects",
-                         "perceived_objects")}
+                "none": ("frame_channels",)}
+#: the frame front-end's settings (any image variant): under policy.perception
+PERCEPTION_KEYS = ("keypoints", "keypoint_channels", "aux_objects", "perceived_objects")
 
 
 def arm_policy(arm: str) -> dict[str, Any]:
-    """The policy overlay of ``arm`` (:data:`ARMS`' flat keys, a variant's settings nested)."""
+    """The policy overlay of ``arm`` (:data:`ARMS`' flat keys, a variant's settings and the
+    perception's nested)."""
     policy = yaml.safe_load("{" + ARMS[arm] + "}")
     for variant, keys in VARIANT_KEYS.items():
         own = {k: policy.pop(k) for k in keys if k in policy}
         if own:
             policy.setdefault("fusion", {})[variant] = own
+    seen = {k: policy.pop(k) for k in PERCEPTION_KEYS if k in policy}
+    if seen:
+        policy["perception"] = seen
     return policy
 
 

@@ -146,6 +146,10 @@ class PolicyConfig(TrainSection):
     # a variant's own settings, policy.fusion.<variant>.<key>: each variant declares them with
     # their defaults in its own file (Fusion.Settings, mowm.policy.fusion), which checks them
     fusion: dict[str, dict[str, Any]] = field(default_factory=dict)
+    # a frame front-end added to any image variant: keypoint tokens, an auxiliary object loss,
+    # perceived object tokens (mowm.policy.perception.PerceptionSettings declares the keys);
+    # off by default (the paper's policy)
+    perception: dict[str, Any] = field(default_factory=dict)
     head: str = "transformer"  # eps_theta's network: transformer | mlp (mowm.policy.denoisers)
     head_width: int = 128  # the denoiser's width
     head_depth: int = 3

@@ -45,17 +45,18 @@ from mowm.policy.normalize import (
     robot_dims,
     snap_gripper,
 )
+from mowm.policy.perception import Perception, perception_settings, with_perception
 from mowm.saved_model import CONFIG_FILE, MODEL_FILE, SavedModel
 
 FORMAT = "mowm-policy/1"
-ARCH_KEYS = ("dim", "fusion_heads", "fusion", "head", "head_width", "head_depth",
+ARCH_KEYS = ("dim", "fusion_heads", "fusion", "perception", "head", "head_width", "head_depth",
              "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
              "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
              "angles", "robot_state", "commanded_pose", "action_space")
 # keys a model saved before they existed lacks
 ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
                  "angles": "raw", "robot_state": "full", "commanded_pose": False,
-                 "action_space": "relative", "fusion": {}}
+                 "action_space": "relative", "fusion": {}, "perception": {}}
 # saved before policy.fusion: {top-level key: the variant whose setting it is now}
 MOVED_TO_FUSION = {"frame_channels": "none", "scene_tokens": "state",
                    "scene_relative": "state", "scene_text": "state", "scene_yaw": "state",
@@ -96,8 +97,20 @@ class Policy(SavedModel):
                                    n_tokens=n_tokens, image_size=image_size)
         self.angles = ROBOT_ANGLES if cfg.angles == "sincos" else ()
         self.robot_dims = robot_dims(cfg.robot_state, state_dim)
+        self.perception_settings = perception_settings(cfg.perception)
+        self.perception: Perception | None = None
+        n_tokens_out = self.fusion.out_tokens
+        if self.perception_settings.active:
+            f = type(self.fusion)
+            if not (f.needs_pixel or f.needs_latent or f.needs_frame):
+                raise ValueError(f"policy.perception: the variant {variant!r} reads no camera")
+            self.perception = Perception(
+                self.perception_settings, dim=cfg.dim, d_text=d_text, heads=cfg.fusion_heads,
+                ffn_mult=cfg.ffn_mult, dropout=cfg.dropout,
+                robot_dims=robot_dims(cfg.robot_state, state_dim), image_size=image_size)
+            n_tokens_out += self.perception.out_tokens
         state_in = len(self.robot_dims) + len(self.angles) + (6 if cfg.commanded_pose else 0)
-        self.head = DiffusionHead(cfg, cond_dim=cfg.dim, n_tokens=self.fusion.out_tokens,
+        self.head = DiffusionHead(cfg, cond_dim=cfg.dim, n_tokens=n_tokens_out,
                                   steps=T, state_dim=state_in, text_dim=d_text, chunk=chunk,
                                   action_dim=action_dim)
         self.action_norm = Normalizer(action_dim, "minmax")
@@ -108,13 +121,16 @@ class Policy(SavedModel):
         inputs (:meth:`Fusion.needs`, which world models to run) plus the text and state."""
         own = self.fusion.needs()
         target = self.cfg.commanded_pose or self.pose
-        keys = ("text_pooled", "robot_obs") + (("target_obs",) if target else ())
+        keys = (("frame",) if self.perception is not None else ()) + (
+            "text_pooled", "robot_obs") + (("target_obs",) if target else ())
         return (*own, *(k for k in keys if k not in own))
 
     def train_needs(self) -> tuple[str, ...]:
-        """:meth:`needs` plus what only the fusion's auxiliary loss reads in training."""
+        """:meth:`needs` plus what only the perception's auxiliary loss reads in training
+        (``policy.perception.aux_objects``: scene_obs)."""
         own = self.needs()
-        return (*own, *(k for k in self.fusion.aux_inputs() if k not in own))
+        aux = self.perception.aux_inputs() if self.perception is not None else ()
+        return (*own, *(k for k in aux if k not in own))
 
     def fit_statistics(self, actions: torch.Tensor, robot_obs: torch.Tensor,
                        scene_obs: torch.Tensor | None = None,
@@ -122,14 +138,16 @@ class Policy(SavedModel):
                        fixtures: torch.Tensor | None = None) -> None:
         """Normaliser statistics from the training clips (see
         :func:`mowm.policy.normalize.clip_statistics`); ``scene_obs`` for the variants that
-        read it (``state``), ``target_obs`` with ``policy.commanded_pose``
-        (:func:`~mowm.policy.normalize.clip_targets`), ``fixtures`` with
+        read it (``state``) and for ``policy.perception.aux_objects``, ``target_obs`` with
+        ``policy.commanded_pose`` (:func:`~mowm.policy.normalize.clip_targets`), ``fixtures`` with
         ``policy.fusion.state.scene_layout``. ``actions`` [N, chunk, A]: with
         ``policy.action_space: pose`` the statistics are those of the pose chunks (which need
         ``target_obs``)."""
         self.action_norm.fit(self.labels(actions, robot_obs, target_obs))
         self.state_norm.fit(self.state_features(robot_obs, target_obs))
         self.fusion.fit_statistics(scene_obs, robot_obs, fixtures)
+        if self.perception is not None:
+            self.perception.fit_statistics(scene_obs, robot_obs)
 
     def labels(self, actions: torch.Tensor, robot_obs: torch.Tensor,
                target_obs: torch.Tensor | None) -> torch.Tensor:
@@ -166,6 +184,11 @@ class Policy(SavedModel):
             if batch.get(k) is None:
                 raise ValueError(f"policy batch needs {k!r}")
         tokens = self.fusion(**{k: batch.get(k) for k in self.fusion.needs()})
+        if self.perception is not None:  # the frame's objects, at every step (perception.py)
+            if batch.get("frame") is None:
+                raise ValueError("policy batch needs 'frame' (policy.perception)")
+            extra = self.perception(batch["frame"], batch["robot_obs"], batch["text_pooled"])
+            tokens = with_perception(tokens, extra)
         text = batch["text_pooled"]
         if self.training and self.cfg.text_noise > 0:  # an augmentation for unseen phrasings
             noise = torch.randn_like(text)
@@ -179,13 +202,14 @@ class Policy(SavedModel):
     def loss(self, batch: Mapping[str, Any],
              generator: torch.Generator | None = None) -> torch.Tensor:
         """eq. 7 on the batch's normalised ``actions`` [B, chunk, 7], plus in training the
-        fusion's auxiliary loss where it has one (:meth:`Fusion.aux_loss`)."""
+        perception's auxiliary loss where it has one (``policy.perception.aux_objects``)."""
         if batch.get("actions") is None:
             raise ValueError("policy batch needs 'actions' for the loss")
         cond = self.condition(batch)
         labels = self.labels(batch["actions"], batch["robot_obs"], batch.get("target_obs"))
         loss = self.head.loss(cond, self.action_norm.normalize(labels), generator=generator)
-        aux = self.fusion.aux_loss(batch.get("scene_obs")) if self.training else None
+        aux = (self.perception.aux_loss(batch.get("scene_obs"))
+               if self.training and self.perception is not None else None)
         return loss if aux is None else loss + aux
 
     def forward(self, batch: Mapping[str, Any]) -> torch.Tensor:
@@ -214,6 +238,8 @@ class Policy(SavedModel):
         arch["fusion"] = {} if own is None else {
             self.variant: {k: list(v) if isinstance(v, tuple) else v
                            for k, v in dataclasses.asdict(own).items()}}
+        arch["perception"] = (self.perception_settings.to_dict()
+                              if self.perception is not None else {})
         return {"format": FORMAT, **arch, **{k: getattr(self, k) for k in SHAPE_KEYS}}
 
     @classmethod

@@ -87,7 +87,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
                    chunk=clips.chunk_len, action_dim=layout.action_dim,
                    state_dim=layout.robot_obs)
     if "scene_obs" in model.train_needs() and not layout.scene_obs:
-        raise ValueError(f"policy.fusion.{variant}.aux_objects: its targets are scene_obs, which "
+        raise ValueError("policy.perception.aux_objects: its targets are scene_obs, which "
                          f"these clips (data.format {params.data.format}) do not have; set it "
                          "to 0")
     phrases = task_phrases(clips_split(params, "training")) if cfg.text == "task" else None

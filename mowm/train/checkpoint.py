@@ -21,6 +21,7 @@ import os
 import random
 import re
 import shutil
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -226,11 +227,29 @@ def load_checkpoint(ckpt: Checkpoint, model: torch.nn.Module, optimizer: torch.o
     return True
 
 
+HOLD_ENV = "MOWM_HOLD_AFTER_CHECKPOINT"
+
+
+def hold_after_checkpoint(stage: str) -> None:
+    """A fault-injection point for the kill/resume tests: with ``MOWM_HOLD_AFTER_CHECKPOINT``
+    set to ``<stage>:<seconds>``, that stage sleeps so long after each complete checkpoint, so
+    a test kills it between a checkpoint and the stage's output on a machine of any speed.
+    Unset (always, outside those tests) it does nothing."""
+    spec = os.environ.get(HOLD_ENV, "")
+    name, _, seconds = spec.rpartition(":")
+    if spec and name == stage:
+        try:
+            time.sleep(float(seconds))
+        except ValueError:
+            raise ValueError(f"{HOLD_ENV}={spec!r}: expected <stage>:<seconds>") from None
+
+
 def checkpoint_tensors(ckpt: Checkpoint) -> dict[str, torch.Tensor]:
     """Every tensor of the checkpoint's state file (optimiser, RNG, ``extra_tensors``)."""
     return load_file(str(ckpt.path / STATE_FILE))
 
 
-__all__ = ["Checkpoint", "checkpoint_tensors", "latest_checkpoint", "list_checkpoints",
+__all__ = ["HOLD_ENV", "Checkpoint", "checkpoint_tensors", "hold_after_checkpoint",
+           "latest_checkpoint", "list_checkpoints",
            "load_checkpoint", "rng_state", "save_checkpoint", "save_model_atomic",
            "seed_everything", "set_rng_state", "write_json_atomic"]

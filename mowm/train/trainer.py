@@ -53,6 +53,7 @@ from mowm.train.checkpoint import (
     TRAINER_FILE,
     Checkpoint,
     checkpoint_tensors,
+    hold_after_checkpoint,
     list_checkpoints,
     load_checkpoint,
     read_checkpoint,
@@ -361,6 +362,7 @@ class Trainer:
             if tracker is not None:
                 tracker.set_tag("mowm.checkpoint", path)
                 tracker.flush()
+            hold_after_checkpoint(self.stage)
         barrier(info)
         return path
 

@@ -53,10 +53,10 @@ def test_policies_train_on_joint_chunks(branch: tuple[Path, list[str]],
     assert main(["train-policy", "--variant", "state", *args, "--no-progress"]) == 1
     assert "reads scene_obs" in capsys.readouterr().err
     aux = tmp / "aux.yaml"  # the auxiliary object loss's targets are scene_obs too
-    aux.write_text("policy: {fusion: {none: {keypoints: 4, aux_objects: 1.0}}}\n")
+    aux.write_text("policy: {perception: {keypoints: 4, aux_objects: 1.0}}\n")
     assert main(["train-policy", "--variant", "none", *args, "--params", str(aux),
                  "--no-progress"]) == 1
-    assert "policy.fusion.none.aux_objects" in capsys.readouterr().err
+    assert "policy.perception.aux_objects" in capsys.readouterr().err
     assert not (tmp / "policy" / "agilex_smoke" / "none" / "model_config.json").read_text() \
         .count('"keypoints": 4')
 

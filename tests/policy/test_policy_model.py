@@ -137,10 +137,8 @@ def test_save_load_round_trip(name: str, opts: dict[str, bool], tmp_path: Path) 
     cfg = json.loads((tmp_path / name / CONFIG_FILE).read_text())
     assert cfg["variant"] == name and cfg["extra"] == {"latent_wm": "abc"}
     own = {k: v for k, v in opts.items() if k in STATE_KEYS}
-    assert cfg["fusion"] == ({"none": {"frame_channels": [8, 8], "keypoints": 0,
-                                       "keypoint_channels": [32, 32],
-                                       "aux_objects": 0.0, "perceived_objects": False}}
-                             if name == "none" else
+    assert cfg["perception"] == {}
+    assert cfg["fusion"] == ({"none": {"frame_channels": [8, 8]}} if name == "none" else
                              {"state": {**dataclasses.asdict(p.fusion.settings)}}
                              if name == "state" else {})
     assert all(cfg["fusion"]["state"][k] == v for k, v in own.items())

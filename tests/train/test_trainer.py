@@ -20,6 +20,7 @@ from torch import nn
 from mowm.io import LockHeld, hold_lock
 from mowm.train import TrainConfig, Trainer, seed_everything
 from mowm.train.checkpoint import (
+    HOLD_ENV,
     MODEL_FILE,
     TRAINER_FILE,
     latest_checkpoint,
@@ -209,3 +210,20 @@ def test_non_finite_loss_is_an_error(tmp_path: Path) -> None:
 def test_too_small_dataset(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="no full batch"):
         fit(tmp_path, cfg=TrainConfig(steps=2, batch_size=64))
+
+
+def test_hold_after_checkpoint_waits_in_the_named_stage_only(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import mowm.train.checkpoint as checkpoint_module
+
+    slept: list[float] = []
+    monkeypatch.setattr(checkpoint_module.time, "sleep", slept.append)
+    monkeypatch.setenv(HOLD_ENV, "other_stage:5")
+    fit(tmp_path / "a", steps=6, ckpt_every=3)
+    assert slept == []
+    monkeypatch.setenv(HOLD_ENV, "unit:0.5")
+    fit(tmp_path / "b", steps=6, ckpt_every=3)
+    assert slept == [0.5, 0.5]  # after the checkpoints of steps 3 and 6
+    monkeypatch.setenv(HOLD_ENV, "unit:soon")
+    with pytest.raises(ValueError, match=HOLD_ENV):
+        fit(tmp_path / "c", steps=6, ckpt_every=3)

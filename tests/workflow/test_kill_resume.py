@@ -23,6 +23,9 @@ from workflow_helpers import (
     snakemake_env,
 )
 
+from mowm.train.checkpoint import HOLD_ENV
+from mowm.world_models.train_latent import STAGE as LATENT_STAGE
+
 POLL_S = 0.05
 
 
@@ -33,10 +36,15 @@ def _has_chain(path: Path) -> bool:
                for line in path.read_text().splitlines()[:-1] if line.strip())
 
 
-def _run_until(wf: Path, targets: list[str], ready: Callable[[], bool]) -> None:
+def _run_until(wf: Path, targets: list[str], ready: Callable[[], bool],
+               hold: str | None = None) -> None:
     """Start the main job, and kill -9 its whole process group once ``ready()`` holds (asserting
-    that the job was still running then)."""
+    that the job was still running then). ``hold``: ``<stage>:<seconds>``, that training stage
+    waits so long after each checkpoint (:func:`mowm.train.checkpoint.hold_after_checkpoint`),
+    so the kill lands before its output however fast the machine is."""
     env = snakemake_env()
+    if hold is not None:
+        env[HOLD_ENV] = hold
     env["MLFLOW_TRACKING_URI"] = f"sqlite:///{wf.resolve() / 'mlflow.db'}"
     with open(wf / "killed_run.log", "a") as log:
         cmd = [sys.executable, "-m", "snakemake", "--cores", "2", *targets, "--rerun-incomplete",
@@ -69,10 +77,11 @@ def test_killed_main_job_ends_with_the_same_tables(smoke_run: SmokeRun,
     wf = workflow_copy()
 
     # 1. killed in a training stage, after its first complete checkpoint, before its output
-    ckpt = wf / "checkpoints" / "train_latent_wm" / profile
+    ckpt = wf / "checkpoints" / LATENT_STAGE / profile
     model = wf / "models" / "latent_wm" / profile
     # (a complete checkpoint: step_* is renamed into place; .step_*.tmp-* is a write under way)
-    _run_until(wf, targets, lambda: ckpt.is_dir() and any(ckpt.glob("step_*")))
+    _run_until(wf, targets, lambda: ckpt.is_dir() and any(ckpt.glob("step_*")),
+               hold=f"{LATENT_STAGE}:{SMOKE_TIMEOUT_S}")
     assert not model.exists(), "the training stage had finished before the kill"
 
     # 2. killed in an evaluation stage, after its first chain

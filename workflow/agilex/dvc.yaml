@@ -246,6 +246,7 @@ stages:
       - mowm/policy/instructions.py
       - mowm/policy/keypoints.py
       - mowm/policy/normalize.py
+      - mowm/policy/perception.py
       - mowm/policy/scene_objects.py
       - mowm/policy/train.py
       - mowm/policy/fusion

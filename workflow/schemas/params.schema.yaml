@@ -235,6 +235,14 @@ properties:
         type: object
         propertyNames: {pattern: "^[a-z][a-z0-9_]*$"}
         additionalProperties: {type: object}
+      perception:  # the frame front-end (mowm.policy.perception.PerceptionSettings)
+        type: object
+        additionalProperties: false
+        properties:
+          keypoints: {type: integer, minimum: 0}
+          keypoint_channels: {type: array, items: {type: integer, minimum: 1}, minItems: 1}
+          aux_objects: {type: number, minimum: 0}
+          perceived_objects: {type: boolean}
       head: {type: string, enum: [transformer, mlp]}
       head_width: {type: integer, minimum: 4}
       head_depth: {type: integer, minimum: 1}

@@ -132,15 +132,6 @@ class Fusion(nn.Module):
         (``scene_obs`` [N, 24], ``robot_obs`` [N, 15] and ``fixtures`` [N, 6, 3] of their
         current frames); most variants have none."""
 
-    def aux_inputs(self) -> tuple[str, ...]:
-        """Batch keys (of :data:`INPUTS`) that only :meth:`aux_loss` reads in training."""
-        return ()
-
-    def aux_loss(self, scene_obs: torch.Tensor | None) -> torch.Tensor | None:
-        """An auxiliary training loss of the last training forward (None: the variant has
-        none; ``none`` with ``aux_objects``)."""
-        return None
-
     def _check(self, given: dict[str, torch.Tensor | None]) -> None:
         want = {"phi_pixel": (4, self.c_low), "phi_latent": (4, self.c_latent),
                 "text_pooled": (2, self.d_text), "frame": (4, 3),
