@@ -107,7 +107,7 @@ class Policy(SavedModel):
             self.perception = Perception(
                 self.perception_settings, dim=cfg.dim, d_text=d_text, heads=cfg.fusion_heads,
                 ffn_mult=cfg.ffn_mult, dropout=cfg.dropout,
-                robot_dims=robot_dims(cfg.robot_state, state_dim), image_size=image_size)
+                robot_dims=self.robot_dims, image_size=image_size)
             n_tokens_out += self.perception.out_tokens
         state_in = len(self.robot_dims) + len(self.angles) + (6 if cfg.commanded_pose else 0)
         self.head = DiffusionHead(cfg, cond_dim=cfg.dim, n_tokens=n_tokens_out,
@@ -121,8 +121,8 @@ class Policy(SavedModel):
         inputs (:meth:`Fusion.needs`, which world models to run) plus the text and state."""
         own = self.fusion.needs()
         target = self.cfg.commanded_pose or self.pose
-        keys = (("frame",) if self.perception is not None else ()) + (
-            "text_pooled", "robot_obs") + (("target_obs",) if target else ())
+        seen = self.perception.needs() if self.perception is not None else ()
+        keys = (*seen, "text_pooled", "robot_obs") + (("target_obs",) if target else ())
         return (*own, *(k for k in keys if k not in own))
 
     def train_needs(self) -> tuple[str, ...]:

@@ -28,13 +28,13 @@ from typing import Any
 import torch
 from torch import nn
 
+from mowm.policy.fusion import SCENE_OBS_DIM
 from mowm.policy.keypoints import KeypointTokens
 from mowm.policy.normalize import Normalizer
 from mowm.policy.scene_objects import SceneObjects
 
 #: scene_obs columns the auxiliary loss reads: the six fixture states, each block's x, y
 AUX_COLUMNS = (0, 1, 2, 3, 4, 5, 6, 7, 12, 13, 18, 19)
-SCENE_OBS_DIM = 24  # CALVIN's scene_obs
 
 
 @dataclass(frozen=True)
