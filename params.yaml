@@ -185,9 +185,13 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
                            # names; `state`: the privileged-state diagnostic (no images)
   dim: 128                 # D, the shared width of eq. 4
   fusion_heads: 4          # cross_attn
-  fusion: {}               # a variant's own settings, policy.fusion.<variant>.<key>, declared
+  fusion:                  # a variant's own settings, policy.fusion.<variant>.<key>, declared
                            # with their defaults in the variant's file (mowm.policy.fusion;
                            # `none`: frame_channels, its current-frame CNN's widths)
+    state: {scene_tokens: objects}  # a token per block and fixture (mowm.policy.scene_objects):
+                           # `state` task success 0.32 / 0.35 (two seeds, 102 starts, with
+                           # the two keys below) against 0.088 for the MLP of scene_obs (the
+                           # model of a77dee6's reports; policy_recipe.md, sessions 11-18)
   perception: {}           # a frame front-end for any image variant (mowm.policy.perception;
                            # keypoints, aux_objects, perceived_objects); {}: off (the paper's)
   head: transformer        # eps_theta: transformer (a token per action) | mlp (FiLM MLP)
@@ -206,6 +210,16 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
                            # 0.055 vs 0.081 after 1200 steps, the `none` variant)
   beta_schedule: squaredcos_cap_v2
   execute_steps: 8         # actions of each sampled chunk executed at rollout (<= chunk)
+  commanded_pose: true     # the controller's commanded TCP pose minus the measured one as a
+                           # state input (CALVIN's relative actions add to the commanded pose;
+                           # mowm.policy.normalize.commanded_offset). With `text: task`: `none`
+                           # task success 0.147 / 0.137 / 0.147 (three seeds) against 0.088;
+                           # `concat` 0.069 either way, val R^2 on D 0.56 against 0.32
+                           # (policy_recipe.md, sessions 19-21)
+  text: task               # the text condition: phrase (the instruction's pooled embedding, the
+                           # paper's) | task (the mean of its task's training phrases; a rollout's
+                           # instruction takes its nearest training phrase's task:
+                           # mowm.policy.instructions.TaskConditions)
   action_space: relative   # relative (CALVIN's rel_actions) | pose (the chunk's commanded TCP
                            # poses relative to the measured TCP: position control,
                            # mowm.policy.action_space)

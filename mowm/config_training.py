@@ -145,7 +145,8 @@ class PolicyConfig(TrainSection):
     fusion_heads: int = 4  # cross_attn
     # a variant's own settings, policy.fusion.<variant>.<key>: each variant declares them with
     # their defaults in its own file (Fusion.Settings, mowm.policy.fusion), which checks them
-    fusion: dict[str, dict[str, Any]] = field(default_factory=dict)
+    fusion: dict[str, dict[str, Any]] = field(
+        default_factory=lambda: {"state": {"scene_tokens": "objects"}})
     # a frame front-end added to any image variant: keypoint tokens, an auxiliary object loss,
     # perceived object tokens (mowm.policy.perception.PerceptionSettings declares the keys);
     # off by default (the paper's policy)
@@ -177,14 +178,14 @@ class PolicyConfig(TrainSection):
     # of its task from the training split (mowm.policy.data.PolicyClips)
     state_noise: float = 0.0  # training only: Gaussian noise of this std on the standardised
     # robot state (and the `state` variant's scene state)
-    text: str = "phrase"  # the text condition: phrase (the instruction's pooled embedding) |
-    # task (the mean of its task's training phrases'; a rollout's instruction takes the task of
-    # the nearest training phrase: mowm.policy.instructions.TaskConditions)
+    text: str = "task"  # the text condition: phrase (the instruction's pooled embedding, the
+    # paper's) | task (the mean of its task's training phrases'; a rollout's instruction takes
+    # the task of the nearest training phrase: mowm.policy.instructions.TaskConditions)
     instruction_snap: bool = False  # rollouts only: an unseen instruction is replaced by the
     # nearest training instruction (pooled-embedding cosine; mowm.policy.instructions)
     robot_state: str = "full"  # robot_obs dims the policy reads: full (15) | tcp (TCP pose,
     # gripper width and command: no arm joints; mowm.policy.normalize.ROBOT_TCP)
-    commanded_pose: bool = False  # the controller's commanded TCP pose minus the measured one
+    commanded_pose: bool = True  # the controller's commanded TCP pose minus the measured one
     # as a state input: the pose CALVIN's relative actions add to (mowm.policy.normalize)
     action_space: str = "relative"  # what the head denoises: relative (CALVIN's rel_actions) |
     # pose (the chunk's commanded TCP poses relative to the measured TCP: position control;

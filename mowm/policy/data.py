@@ -13,7 +13,8 @@ pooled embedding of a random one of the split's instructions for the clip's task
 torch's global RNG, which the trainer's checkpoints restore), so the instruction says which
 task, never which demonstration: an augmentation for the held-out evaluation phrases.
 With ``tasks`` (``policy.text: task``, a :class:`~mowm.policy.instructions.TaskConditions` of
-the training split) every clip's ``text_pooled`` is its task's condition, whatever its phrase.
+the training split) every clip's ``text_pooled`` is its task's condition, whatever its phrase
+(a held-out clip of a task without training clips: its instruction's nearest training phrase's).
 """
 
 from __future__ import annotations
@@ -66,7 +67,8 @@ class PolicyClips(Dataset):
             self.text_rows = text.rows([self.clips.anns[int(i)] for i in lang])
             self.pooled = text.pooled
         else:
-            self.text_rows = tasks.rows([self.clips.tasks[int(i)] for i in lang])
+            self.text_rows = tasks.rows([self.clips.tasks[int(i)] for i in lang],
+                                        [self.clips.anns[int(i)] for i in lang])
             self.pooled = tasks.table
         self.choices: np.ndarray | None = None  # [n, K] text rows of the clip's task, padded
         self.n_choices: np.ndarray | None = None

@@ -104,12 +104,18 @@ class TaskConditions:
         self._row = {t: i for i, t in enumerate(self.tasks)}
         self.snap = InstructionSnap(text, list(self.task_of))
 
-    def rows(self, tasks: list[str]) -> np.ndarray:
-        """Rows of :attr:`table` of ``tasks`` (a task without training clips is named)."""
+    def rows(self, tasks: list[str], instructions: list[str] | None = None) -> np.ndarray:
+        """Rows of :attr:`table` of ``tasks``. A task without training clips is named, or,
+        given each one's ``instructions``, takes the task of its instruction's nearest training
+        instruction, as a rollout's does (a held-out clip of a task the training split lacks)."""
         missing = sorted({t for t in tasks if t not in self._row})
-        if missing:
+        if missing and instructions is None:
             raise ValueError(f"policy.text task: no training instructions of {missing}")
-        return np.asarray([self._row[t] for t in tasks], dtype=np.int64)
+        if instructions is not None and len(instructions) != len(tasks):
+            raise ValueError("policy.text task: one instruction per task")
+        return np.asarray([self._row[t] if t in self._row else self._row[self.task(a)]
+                           for t, a in zip(tasks, instructions or tasks, strict=True)],
+                          dtype=np.int64)
 
     def task(self, instruction: str) -> str:
         """The task the nearest training instruction of ``instruction`` annotates."""

@@ -81,6 +81,10 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     if fusion.needs_scene and not layout.scene_obs:
         raise ValueError(f"policy.variants: {variant!r} reads scene_obs, which these clips "
                          f"(data.format {params.data.format}) do not have; drop it from the list")
+    if cfg.commanded_pose and layout.absolute_actions:
+        raise ValueError("policy.commanded_pose: the offset CALVIN's relative actions add to "
+                         "(the commanded TCP pose); these clips' actions (data.format "
+                         f"{params.data.format}) are absolute targets; set it to false")
     seed_everything(params.base.seed)
     model = Policy(cfg, variant, c_low=c_low, c_latent=c_latent, d_text=text.dim,
                    n_tokens=n_tokens, image_size=clips.image_size, T=clips.T,

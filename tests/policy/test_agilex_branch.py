@@ -1,7 +1,8 @@
 """The AgileX branch through the stages (smoke sizes): HDF5 episodes -> clips with 14-d,
 30-step chunks -> text, encoder, tokens, both world models, features -> policies whose
 offline action error is measured; the `state` variant, which needs a scene state, is refused,
-and so is `none` with the auxiliary object loss, whose targets are one."""
+and so are `none` with the auxiliary object loss, whose targets are one, and the commanded
+TCP pose (CALVIN's)."""
 
 from __future__ import annotations
 
@@ -25,7 +26,10 @@ def branch(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str]]:
     overlay.write_text(
         f"base: {{profile: agilex_smoke}}\ndata: {{format: agilex, root: {tmp / 'agx'}}}\n"
         f"clips: {{root: {tmp / 'clips'}, T: 3, interval: 10, stride: 2, image_size: 32}}\n"
-        + "".join(f"{s}: {{{k}: {tmp / s}}}\n" for s, k in roots.items() if s != "clips")
+        + "".join(f"{s}: {{{k}: {tmp / s}}}\n" for s, k in roots.items()
+                  if s not in ("clips", "policy"))
+        # as workflow/params/agilex.yaml: the commanded TCP pose is CALVIN's
+        + f"policy: {{out: {tmp / 'policy'}, commanded_pose: false}}\n"
         + f"tracking: {{uri: 'sqlite:///{tmp / 'mlflow.db'}'}}\n")
     args = ["--params", str(ROOT / "params.yaml"), "--params",
             str(ROOT / "workflow/params/smoke.yaml"), "--params", str(overlay)]
@@ -59,6 +63,11 @@ def test_policies_train_on_joint_chunks(branch: tuple[Path, list[str]],
     assert "policy.perception.aux_objects" in capsys.readouterr().err
     assert not (tmp / "policy" / "agilex_smoke" / "none" / "model_config.json").read_text() \
         .count('"keypoints": 4')
+    cmd = tmp / "cmd.yaml"  # the commanded TCP pose: CALVIN's, refused for joint targets
+    cmd.write_text("policy: {commanded_pose: true}\n")
+    assert main(["train-policy", "--variant", "none", *args, "--params", str(cmd),
+                 "--no-progress"]) == 1
+    assert "policy.commanded_pose" in capsys.readouterr().err
 
 
 def test_eval_agilex_resumes_and_table3(branch: tuple[Path, list[str]],

@@ -51,6 +51,9 @@ def test_task_conditions_pool_a_tasks_phrases_and_snap_unseen_ones() -> None:
     np.testing.assert_allclose(tc("push the button"), [0, 0, 1])
     with pytest.raises(ValueError, match="close_drawer"):
         tc.rows(["close_drawer"])
+    # given the instructions, a task without training phrases takes the nearest one's task
+    np.testing.assert_array_equal(tc.rows(["close_drawer", "press"], ["yank it out", "x"]),
+                                  tc.rows(["open_drawer", "press"]))
     with pytest.raises(ValueError, match="two tasks"):
         TaskConditions(text, {"a": ["push the button"], "b": ["push the button"]})
 

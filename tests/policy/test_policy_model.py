@@ -345,7 +345,10 @@ def test_policy_params_sections() -> None:
     assert ARCH_DEFAULTS["prediction"] == "epsilon"  # eq. 7: models saved before the key
     assert d.diffusion_steps_sample <= d.diffusion_steps_train and d.sampler == "ddim"
     assert s.variants == d.variants and s.dim < d.dim and s.steps < d.steps
-    assert s.fusion == {"none": {"frame_channels": [8, 8]}}
+    assert s.fusion == {"none": {"frame_channels": [8, 8]}, "state": {"scene_tokens": "objects"}}
+    # the measured recipe (policy_recipe.md, sessions 11-21), not the paper's inputs
+    assert d.commanded_pose and d.text == "task" and d.fusion["state"]["scene_tokens"] == "objects"
+    assert not load_params(PARAMS, ROOT / "workflow/params/agilex.yaml").policy.commanded_pose
 
 
 @pytest.mark.parametrize("text, key", [
@@ -378,8 +381,10 @@ def test_profiles_build_every_variant(overlay: tuple[Path, ...]) -> None:
                  "phi_latent": torch.randn(1, clips.T, grid * grid, params.encoder.hidden_size),
                  "text_pooled": torch.randn(1, 384), "robot_obs": torch.randn(1, STATE_DIM),
                  "frame": torch.rand(1, 3, clips.image_size, clips.image_size),
-                 "scene_obs": torch.randn(1, 24),
+                 "scene_obs": torch.randn(1, 24), "target_obs": torch.randn(1, 6),
+                 "fixtures": torch.rand(1, 6, 3) - 0.5,
                  "actions": torch.rand(1, clips.chunk_len, ACTION_DIM) * 2 - 1}
-            p.fit_statistics(x["actions"][0], x["robot_obs"], torch.randn(4, 24))
+            p.fit_statistics(x["actions"][0], x["robot_obs"], torch.randn(4, 24),
+                             torch.randn(1, 6))
             assert torch.isfinite(p.loss(x))
             assert p.eval().sample(x).shape == (1, clips.chunk_len, ACTION_DIM)

@@ -18,3 +18,6 @@ policy:                    # `state` reads CALVIN's scene_obs, which AgileX clip
   variants: [none, pixel_only, latent_only, cross_attn, concat, adaptive]
   steps: 1500              # the recipe reports/agilex/table3.md was measured with (the CALVIN
   batch_size: 256          # default moved to 6,000 x 64 after it; not measured on AgileX)
+  commanded_pose: false    # CALVIN's TCP-pose offset (mowm.policy.normalize); AgileX actions
+                           # are joint targets
+  text: phrase             # the recipe of reports/agilex/table3.md (task: not measured here)

@@ -80,3 +80,5 @@ policy:                    # stage 2: 7,000 steps of batch 28, AdamW lr 1e-4, we
   threads: null
   checkpoint_every: 1000
   eval_every: 1000
+  text: phrase             # the instruction's own embedding, as the paper (the default profile's
+                           # `task` condition pools a task's training phrases: for its small data)
