@@ -11,8 +11,10 @@
 * ``scene_obs`` [B, 24] (raw, the privileged scene state): for the ``state`` diagnostic;
 * ``text_pooled`` [B, D_text] and ``robot_obs`` [B, 15] (raw): always;
 * ``target_obs`` [B, 6] (raw): the controller's commanded TCP pose (xyz, euler), with
-  ``policy.commanded_pose``: the head reads its offset from the measured TCP
-  (:func:`~mowm.policy.normalize.commanded_offset`), the state CALVIN's relative actions add to;
+  ``policy.commanded_pose`` (on in the default profile; neither eq. 7 nor VPP's CALVIN policy
+  reads a robot state, the measured recipe does): the head reads its offset from the measured
+  TCP (:func:`~mowm.policy.normalize.commanded_offset`), the state CALVIN's relative actions
+  add to;
 * ``actions`` [B, chunk, 7] (raw ``rel_actions``): for :meth:`Policy.loss`; the head denoises
   them as they are or, with ``policy.action_space: pose``, as TCP poses
   (:mod:`mowm.policy.action_space`, which also needs ``target_obs``).

@@ -5,8 +5,9 @@ picture: the scene's ``scene_obs`` [B, 24] (doors, drawer, switches, lights, the
 blocks' poses; with ``policy.angles: sincos`` their Euler angles as sines and cosines),
 standardised with the training clips' statistics, goes through an MLP to
 ``N_s`` tokens [B, 1, N_s, D]; the robot state and the instruction reach the head as for every
-variant. This variant's own settings are ``policy.fusion.state`` (:class:`StateFusion.Settings`).
-Two make the MLP's job easier (both off by default):
+variant. This variant's own settings are ``policy.fusion.state`` (:class:`StateFusion.Settings`;
+the default profile's is ``scene_tokens: objects``, below). Two make the MLP's job easier (both
+off by default):
 
 * ``scene_relative``: each block's position minus the TCP's (``robot_obs[:3]``), 9 more
   inputs: the reach to a block is then a function of one input each, not the difference of two;
