@@ -31,10 +31,10 @@ def main() -> None:
     torch.manual_seed(0)
     pol = Policy(cfg, "concat", c_low=224, c_latent=192, d_text=384, n_tokens=16,
                  image_size=64, T=4, chunk=16)
-    pol.fit_statistics(torch.randn(64, 7), torch.randn(64, 15))
+    pol.fit_statistics(torch.randn(64, 7), torch.randn(64, 15), target_obs=torch.randn(64, 6))
     batch = {"phi_pixel": torch.randn(B, 4, 16, 224), "phi_latent": torch.randn(B, 4, 16, 192),
              "text_pooled": torch.randn(B, 384), "robot_obs": torch.randn(B, 15),
-             "actions": torch.rand(B, 16, 7) * 2 - 1}
+             "target_obs": torch.randn(B, 6), "actions": torch.rand(B, 16, 7) * 2 - 1}
     opt = torch.optim.AdamW(pol.parameters(), lr=1e-4)
     compiled = torch.compile(pol)
 

@@ -79,13 +79,14 @@ def test_every_policy_takes_the_paper_features(paper, variant: str) -> None:
     c = params.clips
     n = 16
     policy.fit_statistics(torch.randn(n, 7, generator=g) * 0.3, torch.randn(n, 15, generator=g),
-                          torch.randn(n, 24, generator=g))
+                          torch.randn(n, 24, generator=g), torch.randn(n, 6, generator=g))
     feats = {"phi_pixel": torch.randn(b, *out["pixel"][1:], generator=g),
              "phi_latent": torch.randn(b, *out["latent"][1:], generator=g),
              "text_pooled": torch.randn(b, out["text_pooled"][1], generator=g),
              "frame": torch.rand(b, 3, c.image_size, c.image_size, generator=g),
              "scene_obs": torch.randn(b, 24, generator=g),
-             "robot_obs": torch.randn(b, 15, generator=g)}
+             "robot_obs": torch.randn(b, 15, generator=g),
+             "target_obs": torch.randn(b, 6, generator=g)}
     batch = {k: v for k, v in feats.items() if k in policy.needs()}
     loss = policy({**batch, "actions": torch.rand(b, c.chunk_len, 7, generator=g) - 0.5})
     assert loss.ndim == 0 and torch.isfinite(loss)

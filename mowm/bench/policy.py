@@ -108,12 +108,13 @@ def batched_figures(args: argparse.Namespace, params: Params, batch: int) -> lis
                                  n_tokens=m["n_s"], image_size=c.image_size, T=c.T,
                                  chunk=c.chunk_len).eval()
                     pol.fit_statistics(torch.randn(64, 7), torch.randn(64, 15),
-                                       torch.randn(64, 24))
+                                       torch.randn(64, 24), torch.randn(64, 6))
                     policies[variant] = pol
                 pol = policies[variant]
                 streams = tuple(s for s in ("phi_pixel", "phi_latent") if s in pol.needs())
                 base = {"frame": frame, "text_pooled": torch.randn(b, TEXT_DIM),
-                        "robot_obs": torch.randn(b, 15), "scene_obs": torch.randn(b, 24)}
+                        "robot_obs": torch.randn(b, 15), "scene_obs": torch.randn(b, 24),
+                        "target_obs": torch.randn(b, 6)}
                 gens = [torch.Generator().manual_seed(i) for i in range(b)]
 
                 def plan(p=pol, st=streams, base=base, gens=gens) -> torch.Tensor:
@@ -196,9 +197,10 @@ def planner_figures(args: argparse.Namespace, params: Params,
                          n_tokens=m["n_s"], image_size=c.image_size, T=c.T,
                          chunk=c.chunk_len, action_dim=a_dim, state_dim=s_dim).eval()
             pol.fit_statistics(torch.randn(64, a_dim), torch.randn(64, s_dim),
-                               torch.randn(64, sc_dim))
+                               torch.randn(64, sc_dim), torch.randn(64, 6))
             batch = {**feats, "frame": frame, "text_pooled": torch.randn(1, TEXT_DIM),
-                     "robot_obs": torch.randn(1, s_dim), "scene_obs": torch.randn(1, sc_dim)}
+                     "robot_obs": torch.randn(1, s_dim), "scene_obs": torch.randn(1, sc_dim),
+                     "target_obs": torch.randn(1, 6)}
             inputs = {k: batch[k] for k in pol.fusion.needs()}
             with precision(pol_kind):
                 cond = pol.condition(batch)

@@ -165,7 +165,8 @@ def policy_step(params: Params, variant: str) -> StageStep:
     c_latent = params.encoder.hidden_size
     model = Policy(cfg, variant, c_low=c_low, c_latent=c_latent, d_text=TEXT_DIM, n_tokens=n_s,
                    image_size=c.image_size, T=c.T, chunk=c.chunk_len)
-    model.fit_statistics(torch.randn(256, 7), torch.randn(256, 15), torch.randn(256, 24))
+    model.fit_statistics(torch.randn(256, 7), torch.randn(256, 15), torch.randn(256, 24),
+                         torch.randn(256, 6))
     g = torch.Generator().manual_seed(0)
     batch = {"phi_pixel": torch.randn(bs, c.T, n_s, c_low, generator=g),
              "phi_latent": torch.randn(bs, c.T, n_s, c_latent, generator=g),
@@ -173,6 +174,7 @@ def policy_step(params: Params, variant: str) -> StageStep:
              "text_pooled": torch.randn(bs, TEXT_DIM, generator=g),
              "robot_obs": torch.randn(bs, 15, generator=g),
              "scene_obs": torch.randn(bs, 24, generator=g),
+             "target_obs": torch.randn(bs, 6, generator=g),
              "actions": torch.rand(bs, c.chunk_len, 7, generator=g) * 2 - 1}
     loader = _real(lambda: PolicyClips(clips_split(params, "training"),
                                        features_dir(params, "training"),
