@@ -162,10 +162,16 @@ VARIANT_KEYS = {"state": ("scene_tokens", "scene_relative", "scene_text", "scene
 PERCEPTION_KEYS = ("keypoints", "keypoint_channels", "aux_objects", "perceived_objects")
 
 
+#: what an arm that does not name them reads: the paper's inputs, as when the arms were run
+#: (the default profile reads the commanded pose, the task condition and object tokens since
+#: session 22; an arm pins these so that its row stays reproducible)
+ARM_BASE = {"commanded_pose": False, "text": "phrase", "scene_tokens": "mlp"}
+
+
 def arm_policy(arm: str) -> dict[str, Any]:
-    """The policy overlay of ``arm`` (:data:`ARMS`' flat keys, a variant's settings and the
-    perception's nested)."""
-    policy = yaml.safe_load("{" + ARMS[arm] + "}")
+    """The policy overlay of ``arm`` (:data:`ARMS`' flat keys over :data:`ARM_BASE`, a
+    variant's settings and the perception's nested)."""
+    policy = {**ARM_BASE, **yaml.safe_load("{" + ARMS[arm] + "}")}
     for variant, keys in VARIANT_KEYS.items():
         own = {k: policy.pop(k) for k in keys if k in policy}
         if own:
