@@ -146,6 +146,18 @@ ARMS: dict[str, str] = {
                                               "warmup: 100, keypoints: 32, aux_objects: 1.0, "
                                               "perceived_objects: true, commanded_pose: true, "
                                               "text: task",
+    # session 23: the front-end's tokens read once by the head (not at each of Phi_final's T'
+    # steps), and a CNN of half the widths
+    "b64_lr1e-3_6000_kp32_aux1_obj_cmd_task_once": "steps: 6000, batch_size: 64, lr: 0.001, "
+                                                   "warmup: 100, keypoints: 32, aux_objects: "
+                                                   "1.0, perceived_objects: true, placement: "
+                                                   "once, commanded_pose: true, text: task",
+    "b64_lr1e-3_6000_kp32c16_aux1_obj_cmd_task_once": "steps: 6000, batch_size: 64, "
+                                                      "lr: 0.001, warmup: 100, keypoints: 32, "
+                                                      "keypoint_channels: [16, 16], "
+                                                      "aux_objects: 1.0, perceived_objects: "
+                                                      "true, placement: once, "
+                                                      "commanded_pose: true, text: task",
     "b256_lr1e-3_1500_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                              "text: task",
     "b256_lr1e-3_1500_cmd_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
@@ -159,7 +171,8 @@ VARIANT_KEYS = {"state": ("scene_tokens", "scene_relative", "scene_text", "scene
                           "scene_layout"),
                 "none": ("frame_channels",)}
 #: the frame front-end's settings (any image variant): under policy.perception
-PERCEPTION_KEYS = ("keypoints", "keypoint_channels", "aux_objects", "perceived_objects")
+PERCEPTION_KEYS = ("keypoints", "keypoint_channels", "aux_objects", "perceived_objects",
+                   "placement")
 
 
 #: what an arm that does not name them reads: the paper's inputs, as when the arms were run

@@ -53,9 +53,11 @@ class StageStep:
     loader: Callable[[], Any] | None = None
 
 
-def _real(make: Callable[[], Any], batch_size: int) -> Callable[[], Any] | None:
-    """A function collating one batch of the dataset ``make()`` builds, or None when the
-    profile's data do not exist yet."""
+def _real(make: Callable[[], Any], batch_size: int,
+          collate_fn: Callable[[Any], Any] | None = None) -> Callable[[], Any] | None:
+    """A function collating one batch of the dataset ``make()`` builds (through the stage's own
+    ``collate_fn``, where its trainer has one), or None when the profile's data do not exist
+    yet."""
     from torch.utils.data import DataLoader
 
     from mowm.data.safe_npy import DatasetError
@@ -67,7 +69,7 @@ def _real(make: Callable[[], Any], batch_size: int) -> Callable[[], Any] | None:
     if len(ds) < batch_size:
         return None
     order = torch.randperm(len(ds), generator=torch.Generator().manual_seed(0))
-    loader = DataLoader(ds, batch_size=batch_size, sampler=order.tolist())
+    loader = DataLoader(ds, batch_size=batch_size, sampler=order.tolist(), collate_fn=collate_fn)
 
     def one() -> Any:
         return next(iter(loader))
@@ -157,7 +159,7 @@ def policy_step(params: Params, variant: str) -> StageStep:
     from mowm.encoders.text import load_text_embeddings
     from mowm.paths import clips_split, features_dir, text_file
     from mowm.policy import Policy
-    from mowm.policy.data import PolicyClips
+    from mowm.policy.data import PolicyClips, collate_batch
 
     cfg, c = params.policy, params.clips
     n_s, bs = _grid(params) ** 2, cfg.batch_size
@@ -179,7 +181,7 @@ def policy_step(params: Params, variant: str) -> StageStep:
     loader = _real(lambda: PolicyClips(clips_split(params, "training"),
                                        features_dir(params, "training"),
                                        load_text_embeddings(text_file(params)), model.needs()),
-                   bs)
+                   bs, collate_batch)
     return StageStep(model, batch, lambda m, b: m(b), bs, cfg.threads or params.base.threads,
                      loader)
 

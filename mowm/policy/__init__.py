@@ -110,11 +110,14 @@ class Policy(SavedModel):
                 self.perception_settings, dim=cfg.dim, d_text=d_text, heads=cfg.fusion_heads,
                 ffn_mult=cfg.ffn_mult, dropout=cfg.dropout,
                 robot_dims=self.robot_dims, image_size=image_size)
+        once = self.perception is not None and self.perception_settings.placement == "once"
+        extra_tokens = self.perception.out_tokens if once else 0
+        if self.perception is not None and not once:
             n_tokens_out += self.perception.out_tokens
         state_in = len(self.robot_dims) + len(self.angles) + (6 if cfg.commanded_pose else 0)
         self.head = DiffusionHead(cfg, cond_dim=cfg.dim, n_tokens=n_tokens_out,
                                   steps=T, state_dim=state_in, text_dim=d_text, chunk=chunk,
-                                  action_dim=action_dim)
+                                  action_dim=action_dim, extra_tokens=extra_tokens)
         self.action_norm = Normalizer(action_dim, "minmax")
         self.state_norm = Normalizer(state_in, "meanstd")
 
@@ -186,11 +189,13 @@ class Policy(SavedModel):
             if batch.get(k) is None:
                 raise ValueError(f"policy batch needs {k!r}")
         tokens = self.fusion(**{k: batch.get(k) for k in self.fusion.needs()})
-        if self.perception is not None:  # the frame's objects, at every step (perception.py)
+        extra = None
+        if self.perception is not None:  # the frame's objects (perception.py)
             if batch.get("frame") is None:
                 raise ValueError("policy batch needs 'frame' (policy.perception)")
             extra = self.perception(batch["frame"], batch["robot_obs"], batch["text_pooled"])
-            tokens = with_perception(tokens, extra)
+            if self.perception_settings.placement == "every_step":
+                tokens, extra = with_perception(tokens, extra), None
         text = batch["text_pooled"]
         if self.training and self.cfg.text_noise > 0:  # an augmentation for unseen phrasings
             noise = torch.randn_like(text)
@@ -199,7 +204,8 @@ class Policy(SavedModel):
                                                               batch.get("target_obs")))
         if self.training and self.cfg.state_noise > 0:  # an augmentation for unseen states
             state = state + torch.randn_like(state) * self.cfg.state_noise
-        return HeadCondition(tokens=tokens, state=state, text=text)
+        return HeadCondition(tokens=tokens, state=state, text=text,
+                             extra=None if extra is None else extra.to(tokens.dtype))
 
     def loss(self, batch: Mapping[str, Any],
              generator: torch.Generator | None = None) -> torch.Tensor:

@@ -9,15 +9,17 @@ reuse it) and ``denoise(noisy [B, chunk, A], timesteps [B], memory)`` once per s
 * ``transformer``: a small transformer over the action chunk, one token per action: pre-norm
   decoder blocks (:mod:`mowm.policy.blocks`) of self-attention over the chunk and
   cross-attention to the condition tokens (one state token, one text token, the timestep token
-  and Phi_final's T' * N_s tokens with learned time and space position embeddings). With
+  and Phi_final's T' * N_s tokens with learned time and space position embeddings, then the
+  condition's ``extra`` tokens, if any, once with their own). With
   ``head_global`` a summary of the condition (state, text, mean token) is also added to the
   timestep embedding of every action token.
 * ``mlp``: Diffusion Policy's global conditioning with an MLP backbone (as the MLP denoisers of
   IDQL and of Diffusion Policy's low-dimensional ablations): every Phi_final token projected to
-  ``TOKEN_DIM`` and flattened (time steps past T' zero), with the state and text, gives one
-  condition vector; residual MLP blocks over the flattened chunk are FiLM-modulated by it and the
-  timestep. On the privileged-state inputs it fits the demonstrations ~10x faster per second
-  than the transformer (experiments/results/policy_head.md).
+  ``TOKEN_DIM`` and flattened (time steps past T' zero; then the ``extra`` tokens), with the
+  state and text, gives one condition vector; residual MLP blocks over the flattened chunk are
+  FiLM-modulated by it and the timestep. On the privileged-state inputs it fits the
+  demonstrations ~10x faster per second than the transformer
+  (experiments/results/policy_head.md).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ TOKEN_DIM = 16  # mlp: width of each Phi_final token in the flattened condition
 
 
 def _check(cond: Any, n_tokens: int, cond_dim: int, steps: int, state_dim: int,
-           text_dim: int) -> None:
+           text_dim: int, extra_tokens: int) -> None:
     tok = cond.tokens
     if tok.ndim != 4 or tok.shape[2] != n_tokens or tok.shape[3] != cond_dim \
             or not 1 <= tok.shape[1] <= steps:
@@ -47,19 +49,28 @@ def _check(cond: Any, n_tokens: int, cond_dim: int, steps: int, state_dim: int,
             cond.text.shape != (tok.shape[0], text_dim):
         raise ValueError(f"head: state {tuple(cond.state.shape)} / text "
                          f"{tuple(cond.text.shape)} are not [B, {state_dim}] / [B, {text_dim}]")
+    extra = cond.extra
+    if (extra is None) != (extra_tokens == 0) or \
+            extra is not None and tuple(extra.shape) != (tok.shape[0], extra_tokens, cond_dim):
+        want = [tok.shape[0], extra_tokens, cond_dim] if extra_tokens else None
+        raise ValueError(f"head: extra condition tokens "
+                         f"{None if extra is None else tuple(extra.shape)} are not {want}")
 
 
 class _Base(nn.Module):
     def __init__(self, cfg: PolicyConfig, *, cond_dim: int, n_tokens: int, steps: int,
-                 state_dim: int, text_dim: int, chunk: int, action_dim: int) -> None:
+                 state_dim: int, text_dim: int, chunk: int, action_dim: int,
+                 extra_tokens: int = 0) -> None:
         super().__init__()
         self.cfg = cfg
         self.cond_dim, self.n_tokens, self.steps = cond_dim, n_tokens, steps
         self.state_dim, self.text_dim = state_dim, text_dim
         self.chunk, self.action_dim = chunk, action_dim
+        self.extra_tokens = extra_tokens
 
     def check(self, cond: Any) -> None:
-        _check(cond, self.n_tokens, self.cond_dim, self.steps, self.state_dim, self.text_dim)
+        _check(cond, self.n_tokens, self.cond_dim, self.steps, self.state_dim, self.text_dim,
+               self.extra_tokens)
 
 
 @DENOISERS.register("transformer")
@@ -84,14 +95,20 @@ class TransformerDenoiser(_Base):
                               cfg.head_depth)
         self.norm = nn.LayerNorm(w)
         self.out = nn.Linear(w, self.action_dim)
+        # created last, so a head without extra tokens initialises as before they existed
+        self.extra_pos = nn.Parameter(torch.randn(self.extra_tokens, w) * 0.02) \
+            if self.extra_tokens else None
 
     def encode(self, cond: Any) -> torch.Tensor:
-        """The condition tokens without the timestep: [B, 2 + T' * N_s, W]."""
+        """The condition tokens without the timestep: [B, 2 + T' * N_s (+ N_e), W]."""
         self.check(cond)
         tok = cond.tokens
         x = self.cond_in(tok) + self.cond_time_pos[:tok.shape[1], None] + self.cond_space_pos
-        return torch.cat([self.state_in(cond.state)[:, None], self.text_in(cond.text)[:, None],
-                          x.flatten(1, 2)], dim=1)
+        parts = [self.state_in(cond.state)[:, None], self.text_in(cond.text)[:, None],
+                 x.flatten(1, 2)]
+        if self.extra_pos is not None:  # the extra tokens once, with their own positions
+            parts.append(self.cond_in(cond.extra) + self.extra_pos)
+        return torch.cat(parts, dim=1)
 
     def denoise(self, noisy: torch.Tensor, timesteps: torch.Tensor,
                 memory: torch.Tensor) -> torch.Tensor:
@@ -130,7 +147,7 @@ class MLPDenoiser(_Base):
         w = cfg.head_width
         self.token_in = nn.Sequential(nn.LayerNorm(self.cond_dim),
                                       nn.Linear(self.cond_dim, TOKEN_DIM))
-        flat = self.steps * self.n_tokens * TOKEN_DIM
+        flat = (self.steps * self.n_tokens + self.extra_tokens) * TOKEN_DIM
         self.cond_in = nn.Sequential(nn.Linear(flat + self.state_dim + self.text_dim, w),
                                      nn.SiLU(), nn.Linear(w, w))
         self.time_proj = Timesteps(w, flip_sin_to_cos=True, downscale_freq_shift=0)
@@ -148,7 +165,10 @@ class MLPDenoiser(_Base):
         pad = self.steps - tok.shape[1]
         if pad:
             tok = torch.cat([tok, tok.new_zeros(tok.shape[0], pad, *tok.shape[2:])], dim=1)
-        return self.cond_in(torch.cat([tok.flatten(1), cond.state.to(tok.dtype),
+        parts = [tok.flatten(1)]
+        if self.extra_tokens:  # the extra tokens once
+            parts.append(self.token_in(cond.extra).flatten(1))
+        return self.cond_in(torch.cat([*parts, cond.state.to(tok.dtype),
                                        cond.text.to(tok.dtype)], dim=-1))
 
     def denoise(self, noisy: torch.Tensor, timesteps: torch.Tensor,

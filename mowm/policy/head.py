@@ -35,11 +35,14 @@ from mowm.policy.denoisers import DENOISERS
 @dataclass(frozen=True)
 class HeadCondition:
     """What eps_theta is conditioned on: ``tokens`` Phi_final [B, T', N_s, D], ``state`` the
-    normalised robot state [B, S], ``text`` the pooled instruction embedding [B, D_text]."""
+    normalised robot state [B, S], ``text`` the pooled instruction embedding [B, D_text], and
+    ``extra`` tokens [B, N_e, D] read once besides Phi_final's steps (the current frame's, with
+    ``policy.perception.placement: once``; None without)."""
 
     tokens: torch.Tensor
     state: torch.Tensor
     text: torch.Tensor
+    extra: torch.Tensor | None = None
 
     @property
     def batch_size(self) -> int:
@@ -63,7 +66,8 @@ class DiffusionHead(nn.Module):
     schedulers; ``loss`` and ``sample`` work on normalised actions [B, chunk, action_dim]."""
 
     def __init__(self, cfg: PolicyConfig, *, cond_dim: int, n_tokens: int, steps: int,
-                 state_dim: int, text_dim: int, chunk: int, action_dim: int) -> None:
+                 state_dim: int, text_dim: int, chunk: int, action_dim: int,
+                 extra_tokens: int = 0) -> None:
         super().__init__()
         self.cfg = cfg
         self.chunk, self.action_dim = chunk, action_dim
@@ -71,7 +75,7 @@ class DiffusionHead(nn.Module):
         self.net = DENOISERS.get(cfg.head)(cfg, cond_dim=cond_dim, n_tokens=n_tokens,
                                            steps=steps, state_dim=state_dim,
                                            text_dim=text_dim, chunk=chunk,
-                                           action_dim=action_dim)
+                                           action_dim=action_dim, extra_tokens=extra_tokens)
 
     def encode_condition(self, cond: HeadCondition) -> torch.Tensor:
         """The condition as the network reads it (computed once per chunk)."""

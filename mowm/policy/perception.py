@@ -14,10 +14,14 @@ module adds to Phi_final [B, T', N_s, D] tokens of the current frame [B, 3, H, W
   variant's object tokens (:class:`~mowm.policy.scene_objects.SceneObjects`): a perceived
   state in the structure that made the privileged one learn.
 
-The tokens are those of the current frame, the same at every step t of Phi_final: they are
-appended to each step's N_s tokens (so a world-model variant's head reads its T' future steps
-and where the objects are now). Off (``keypoints: 0``, the default) the policy has no such
-module and is the paper's.
+The tokens are those of the current frame, the same at every step t of Phi_final. With
+``placement: every_step`` (the default, sessions 20-21's form) they are appended to each step's
+N_s tokens, so a world-model variant's head reads its T' future steps and where the objects are
+now; with ``placement: once`` the head reads them once besides Phi_final
+(:class:`~mowm.policy.head.HeadCondition`'s ``extra``, their own position embeddings): the same
+information at a T'-th of the head's extra context (for ``none``, T' = 1, the transformer
+head's context is the same size either way). Off (``keypoints: 0``, the default) the policy
+has no such module and is the paper's.
 """
 
 from __future__ import annotations
@@ -35,6 +39,8 @@ from mowm.policy.scene_objects import SceneObjects
 
 #: scene_obs columns the auxiliary loss reads: the six fixture states, each block's x, y
 AUX_COLUMNS = (0, 1, 2, 3, 4, 5, 6, 7, 12, 13, 18, 19)
+#: where the head reads the front-end's tokens (PerceptionSettings.placement)
+PLACEMENTS = ("every_step", "once")
 
 
 @dataclass(frozen=True)
@@ -47,6 +53,8 @@ class PerceptionSettings:
     # keypoints -> the frame's objects (AUX_COLUMNS of scene_obs, standardised)
     perceived_objects: bool = False  # also the `state` variant's object tokens of the
     # read-out's estimate of scene_obs (mowm.policy.scene_objects; needs aux_objects)
+    placement: str = "every_step"  # every_step (appended to each of Phi_final's T' steps) |
+    # once (read once by the head besides Phi_final: HeadCondition.extra)
 
     def __post_init__(self) -> None:
         if self.keypoints < 0:
@@ -59,6 +67,8 @@ class PerceptionSettings:
                              "with keypoints")
         if self.perceived_objects and self.aux_objects <= 0:
             raise ValueError("perceived_objects: needs aux_objects > 0 (its read-out)")
+        if self.placement not in PLACEMENTS:
+            raise ValueError(f"placement: {self.placement!r} is not one of {list(PLACEMENTS)}")
 
     @property
     def active(self) -> bool:
@@ -174,5 +184,5 @@ def with_perception(tokens: torch.Tensor, extra: torch.Tensor) -> torch.Tensor:
     return torch.cat([tokens, extra.to(tokens.dtype)[:, None].expand(b, t, -1, d)], dim=2)
 
 
-__all__ = ["AUX_COLUMNS", "Perception", "PerceptionSettings", "perception_settings",
+__all__ = ["AUX_COLUMNS", "PLACEMENTS", "Perception", "PerceptionSettings", "perception_settings",
            "with_perception"]

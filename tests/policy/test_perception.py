@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -9,6 +10,7 @@ import torch
 
 from mowm.config_sections import ParamsError
 from mowm.policy import Policy, load_policy, save_policy
+from mowm.policy.denoisers import TOKEN_DIM
 from mowm.policy.perception import AUX_COLUMNS, Perception, perception_settings
 from mowm.policy.scene_objects import SceneObjects
 from tests.policy.policy_helpers import DIMS, IMAGE, T, make_inputs, tiny_cfg
@@ -72,6 +74,7 @@ def test_perceived_objects_are_object_tokens_of_the_read_out() -> None:
 @pytest.mark.parametrize("bad", [{"keypoints": -1}, {"keypoint_channels": [0]},
                                  {"aux_objects": 1.0},
                                  {"keypoints": 2, "perceived_objects": True},
+                                 {"keypoints": 2, "placement": "twice"},
                                  {"keypoint": 2}])
 def test_bad_settings_name_the_key(bad: dict) -> None:
     with pytest.raises(ParamsError, match=f"policy.perception.*{list(bad)[-1]}"):
@@ -94,17 +97,58 @@ def test_every_image_variant_takes_the_frame_tokens_at_each_step(variant: str) -
     assert torch.equal(cond.tokens[:, 0, -3:], cond.tokens[:, -1, -3:])
 
 
+@pytest.mark.parametrize("head", ["transformer", "mlp"])
+def test_placement_once_reads_the_frame_tokens_once(head: str) -> None:
+    """``placement: once``: Phi_final keeps its T' x N_s tokens and the head reads the frame's
+    once (HeadCondition.extra): the transformer's memory is (T' - 1) x N_p tokens smaller (the
+    same for ``none``, T' = 1), the MLP's flattened condition (T - 1) x N_p tokens."""
+    inputs = make_inputs(2)
+    sizes = {}
+    for variant in ("none", "concat"):
+        for placement in ("every_step", "once"):
+            torch.manual_seed(0)
+            p = Policy(tiny_cfg(head=head, perception={**AUX, "placement": placement}), variant,
+                       **DIMS, T=T, chunk=8)
+            p.fit_statistics(torch.rand(2, 8, 7) - 0.5, inputs["robot_obs"], inputs["scene_obs"])
+            cond = p.condition(inputs)
+            steps = 1 if variant == "none" else T
+            if placement == "once":
+                assert cond.tokens.shape == (2, steps, p.fusion.out_tokens, tiny_cfg().dim)
+                assert cond.extra.shape == (2, 3, tiny_cfg().dim)
+            else:
+                assert cond.extra is None
+            memory = p.head.encode_condition(cond)
+            sizes[variant, placement] = memory.shape[1] if head == "transformer" else \
+                p.head.net.cond_in[0].in_features
+            p.train()
+            batch = {k: v for k, v in inputs.items() if k in p.train_needs()}
+            loss = p.loss({**batch, "actions": torch.rand(2, 8, 7) - 0.5})
+            loss.backward()
+            assert p.perception.keypoints.cnn[0].weight.grad.abs().sum() > 0
+            with pytest.raises(ValueError, match="extra condition tokens"):
+                p.head.encode_condition(dataclasses.replace(
+                    cond, extra=None if placement == "once" else cond.tokens[:, 0, :3]))
+    if head == "transformer":  # its memory holds T' steps
+        assert sizes["none", "once"] == sizes["none", "every_step"]
+        assert sizes["concat", "every_step"] - sizes["concat", "once"] == (T - 1) * 3
+    else:  # the flattened condition pads Phi_final to T steps, `none`'s too
+        for v in ("none", "concat"):
+            assert sizes[v, "every_step"] - sizes[v, "once"] == (T - 1) * 3 * TOKEN_DIM
+
+
 def test_a_variant_without_a_camera_refuses_it() -> None:
     with pytest.raises(ValueError, match="policy.perception: the variant 'state' reads no "
                                          "camera"):
         Policy(tiny_cfg(perception=KP), "state", **DIMS, T=T, chunk=8)
 
 
-@pytest.mark.parametrize("variant", ["none", "concat"])
-def test_a_policy_with_perceived_objects_trains_saves_and_loads(variant: str,
+@pytest.mark.parametrize("variant,placement", [("none", "every_step"), ("concat", "every_step"),
+                                               ("concat", "once")])
+def test_a_policy_with_perceived_objects_trains_saves_and_loads(variant: str, placement: str,
                                                                 tmp_path: Path) -> None:
     torch.manual_seed(0)
-    p = Policy(tiny_cfg(perception=OBJ), variant, **DIMS, T=T, chunk=8)
+    p = Policy(tiny_cfg(perception={**OBJ, "placement": placement}), variant, **DIMS, T=T,
+               chunk=8)
     g = torch.Generator().manual_seed(1)
     p.fit_statistics(torch.rand(16, 8, 7, generator=g) - 0.5, torch.randn(16, 15, generator=g),
                      torch.randn(16, 24, generator=g))

@@ -283,3 +283,16 @@ def test_task_text_condition_trains_and_plans_on_the_tasks_condition(stage2: Par
     finally:
         env.close()
     assert (s["out"] / "model.safetensors").is_file()
+
+
+def test_bench_train_collates_real_policy_clips(stage2: Params) -> None:
+    """``mowm bench train``'s data figure reads the profile's clips through the policy
+    trainer's own collate (PolicyClips stacks a batch in ``__getitems__``)."""
+    from mowm.bench.train import policy_step
+
+    st = policy_step(stage2, "none")
+    assert st.loader is not None
+    batch = st.loader()
+    assert batch["frame"].shape == (stage2.policy.batch_size, 3, stage2.clips.image_size,
+                                    stage2.clips.image_size)
+    assert set(batch) >= set(st.model.needs())

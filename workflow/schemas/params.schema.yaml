@@ -243,6 +243,7 @@ properties:
           keypoint_channels: {type: array, items: {type: integer, minimum: 1}, minItems: 1}
           aux_objects: {type: number, minimum: 0}
           perceived_objects: {type: boolean}
+          placement: {type: string, enum: [every_step, once]}
       head: {type: string, enum: [transformer, mlp]}
       head_width: {type: integer, minimum: 4}
       head_depth: {type: integer, minimum: 1}
