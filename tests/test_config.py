@@ -80,6 +80,17 @@ def test_schema_declares_exactly_the_dataclass_fields() -> None:
     assert not bad, "schema and dataclasses disagree:\n" + "\n".join(bad)
 
 
+def test_schema_declares_exactly_the_perception_settings() -> None:
+    """``policy.perception``, the one nested mapping the schema spells out, declares exactly
+    PerceptionSettings' fields (its allowed placements too)."""
+    from mowm.policy.perception import PLACEMENTS, PerceptionSettings
+
+    sec = yaml.safe_load(SCHEMA.read_text())["properties"]["policy"]["properties"]["perception"]
+    assert sec["additionalProperties"] is False
+    assert set(sec["properties"]) == {f.name for f in dataclasses.fields(PerceptionSettings)}
+    assert sec["properties"]["placement"]["enum"] == list(PLACEMENTS)
+
+
 def test_smoke_overlay_merges() -> None:
     base, p = load_params(PARAMS), load_params(PARAMS, SMOKE)
     assert p.base.profile == "smoke"

@@ -1,0 +1,86 @@
+"""What the frame front-end (``policy.perception``) costs a policy's training step, per variant
+and form: bf16 ms per step (the default profile's precision, one thread as ``train-policy``
+runs), the best of interleaved rounds (``probe_timing.best_ms``, so a busy machine slows every
+form alike), and the ratio to the same variant without the front-end. The step is
+``mowm bench train``'s (:func:`mowm.bench.train.policy_step`: the profile's shapes, a fixed
+random batch of ``policy.batch_size``); FLOPs from ``FlopCounterMode``.
+
+```bash
+python experiments/perception_cost.py --variants none concat pixel_only cross_attn \
+    --out experiments/results/perception_cost.jsonl
+```
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "experiments"))
+
+from probe_timing import best_ms  # noqa: E402
+
+BASE = {"keypoints": 32, "aux_objects": 1.0, "perceived_objects": True}
+#: the forms compared, by name: the policy.perception mapping of each ({}: off)
+FORMS: dict[str, dict[str, Any]] = {
+    "off": {},
+    "every_step": {**BASE, "placement": "every_step"},
+    "once": {**BASE, "placement": "once"},
+    "once_c16": {**BASE, "placement": "once", "keypoint_channels": [16, 16]},
+}
+
+
+def steps_of(params: Any, variants: list[str], forms: list[str]) -> dict[tuple[str, str], Any]:
+    from mowm.bench.peak import count_flops
+    from mowm.bench.train import policy_step, step_fn
+
+    out = {}
+    for v in variants:
+        for f in forms:
+            p = dataclasses.replace(params, policy=dataclasses.replace(
+                params.policy, perception=FORMS[f]))
+            torch.manual_seed(0)
+            st = policy_step(p, v)
+            fn = step_fn(st, "bf16")
+            out[v, f] = (fn, count_flops(fn))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--params", nargs="*", default=[str(ROOT / "params.yaml")])
+    ap.add_argument("--variants", nargs="*", default=["none", "concat"])
+    ap.add_argument("--forms", nargs="*", default=list(FORMS))
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--out", type=Path)
+    args = ap.parse_args()
+    from mowm.config import load_params
+
+    torch.set_num_threads(1)
+    params = load_params(*args.params)
+    built = steps_of(params, args.variants, args.forms)
+    ms = best_ms({k: fn for k, (fn, _) in built.items()}, args.rounds, args.reps, warmup=2)
+    rows = []
+    for (v, f), (_, flops) in built.items():
+        off = ms.get((v, "off"))
+        rows.append({"variant": v, "form": f, "perception": FORMS[f], "ms_per_step": ms[v, f],
+                     "gflop_per_step": flops / 1e9,
+                     "ratio_to_off": ms[v, f] / off if off else None,
+                     "batch_size": params.policy.batch_size, "threads": 1})
+        print(f"{v:12s} {f:11s} {ms[v, f]:7.1f} ms/step  {flops / 1e9:6.1f} GFLOP"
+              + (f"  x{ms[v, f] / off:.2f} of off" if off else ""))
+    if args.out:
+        with args.out.open("a") as fh:
+            fh.write("".join(json.dumps(r) + "\n" for r in rows))
+
+
+if __name__ == "__main__":
+    main()
