@@ -33,6 +33,9 @@ PANELS = (("state (objects + commanded pose + task condition)", "state",
 #: variant and settings (what each input and condition adds at the same recipe)
 SHORT = {"commanded_pose": "cmd", "text": "task", "scene_tokens": "objects",
          "keypoints": "kp", "aux_objects": "aux", "perceived_objects": "perceived obj."}
+#: settings whose label is their value: the keypoint CNN's widths, the tokens' placement
+VALUED = {"keypoint_channels": lambda v: "c" + "/".join(map(str, v)),
+          "placement": str}
 RECIPE_KEYS = ("steps", "batch_size", "lr", "warmup")
 
 
@@ -64,7 +67,8 @@ def at_default(rows: list[dict[str, Any]]) -> list[tuple[str, float]]:
                 or policy.get("batch_size") != 64
                 or EPISODES.get(Path(r["run_dir"]).name) != 20):
             continue
-        extra = [SHORT.get(k, k) for k, v in policy.items() if k not in RECIPE_KEYS and v]
+        extra = [VALUED[k](v) if k in VALUED else SHORT.get(k, k)
+                 for k, v in policy.items() if k not in RECIPE_KEYS and v]
         out.append((" + ".join([r["variant"], *extra]) + f" (s{r['seed']})",
                     float(r["task_success"])))
     return sorted(out, key=lambda x: x[1])
@@ -81,8 +85,11 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     rows = [json.loads(x) for f in args.rows for x in f.read_text().splitlines() if x.strip()]
-    fig, axes = plt.subplots(1, len(PANELS) + 1, figsize=(5 * len(PANELS) + 7, 4.5),
-                             gridspec_kw={"width_ratios": [1] * len(PANELS) + [1.6]})
+    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+
+    fig, axes = plt.subplots(1, len(PANELS) + 1, figsize=(4 * len(PANELS) + 11, 5),
+                             gridspec_kw={"width_ratios": [1] * len(PANELS) + [1.3]},
+                             layout="constrained")
     markers = {64: "o", 128: "s", 256: "^"}
     colors = {20: "tab:blue", 80: "tab:orange"}
     for ax, (title, variant, extra) in zip(axes[:-1], PANELS, strict=True):
@@ -96,6 +103,9 @@ def main() -> None:
             print(f"{variant:8} steps {steps:5} batch {batch:3} episodes {episodes:3} "
                   f"seed {seed}: {success:.3f}")
         ax.set_xscale("log")
+        ax.xaxis.set_major_locator(FixedLocator([1500, 3000, 6000]))
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("policy training steps")
         ax.grid(alpha=0.3)
@@ -112,7 +122,6 @@ def main() -> None:
     ax.grid(alpha=0.3, axis="x")
     for label, b in bars:
         print(f"{label:60} {b:.3f}")
-    fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=120)
     print(f"-> {args.out}")
