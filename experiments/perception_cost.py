@@ -8,6 +8,7 @@ random batch of ``policy.batch_size``); FLOPs from ``FlopCounterMode``.
 ```bash
 python experiments/perception_cost.py --variants none concat pixel_only cross_attn \
     --out experiments/results/perception_cost.jsonl
+python experiments/perception_cost.py --parts --forms once once_c16   # the front-end alone
 ```
 """
 
@@ -53,6 +54,32 @@ def steps_of(params: Any, variants: list[str], forms: list[str]) -> dict[tuple[s
     return out
 
 
+def parts(batch: int, image: int, forms: list[str], rounds: int, reps: int) -> None:
+    """``--parts``: the front-end alone (forward and backward at ``batch``), each form with and
+    without its perceived objects, in bf16 autocast and in fp32."""
+    from mowm.policy.perception import Perception, perception_settings
+
+    g = torch.Generator().manual_seed(0)
+    x, robot = torch.rand(batch, 3, image, image, generator=g), torch.randn(batch, 15, generator=g)
+    text, scene = torch.randn(batch, 384, generator=g), torch.randn(batch, 24, generator=g)
+    steps = {}
+    for f in (f for f in forms if FORMS[f]):
+        for objects in (True, False):
+            raw = {**FORMS[f], "perceived_objects": objects}
+            p = Perception(perception_settings(raw), dim=128, d_text=384, heads=4, ffn_mult=4.0,
+                           dropout=0.0, robot_dims=tuple(range(15)), image_size=image).train()
+            p.fit_statistics(scene, robot)
+            for kind in ("bf16", "fp32"):
+                def step(p: Any = p, kind: str = kind) -> None:
+                    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=kind == "bf16"):
+                        loss = p(x, robot, text).float().sum() + p.aux_loss(scene)
+                    loss.backward()
+                steps[f, objects, kind] = step
+    for (f, objects, kind), ms in best_ms(steps, rounds, reps, warmup=2).items():
+        print(f"front-end {f:11s} {'with' if objects else 'without'} perceived objects, "
+              f"{kind}: {ms:6.1f} ms forward + backward, batch {batch}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--params", nargs="*", default=[str(ROOT / "params.yaml")])
@@ -61,11 +88,17 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--parts", action="store_true",
+                    help="time the front-end alone instead (forward + backward, bf16 and fp32)")
     args = ap.parse_args()
     from mowm.config import load_params
 
     torch.set_num_threads(1)
     params = load_params(*args.params)
+    if args.parts:
+        parts(params.policy.batch_size, params.clips.image_size, args.forms, args.rounds,
+              args.reps)
+        return
     built = steps_of(params, args.variants, args.forms)
     ms = best_ms({k: fn for k, (fn, _) in built.items()}, args.rounds, args.reps, warmup=2)
     rows = []
