@@ -9,6 +9,8 @@ random batch of ``policy.batch_size``); FLOPs from ``FlopCounterMode``.
 python experiments/perception_cost.py --variants none concat pixel_only cross_attn \
     --out experiments/results/perception_cost.jsonl
 python experiments/perception_cost.py --parts --forms once once_c16   # the front-end alone
+python experiments/perception_cost.py --variants none concat --forms off once_c16 once_c16_s22 \
+    once_c16_kp16 once_c16_kp16_s22 --out experiments/results/perception_cost.jsonl  # session 24
 ```
 """
 
@@ -35,6 +37,12 @@ FORMS: dict[str, dict[str, Any]] = {
     "every_step": {**BASE, "placement": "every_step"},
     "once": {**BASE, "placement": "once"},
     "once_c16": {**BASE, "placement": "once", "keypoint_channels": [16, 16]},
+    "once_c16_s22": {**BASE, "placement": "once", "keypoint_channels": [16, 16],
+                     "keypoint_strides": [2, 2]},
+    "once_c16_kp16": {**BASE, "placement": "once", "keypoint_channels": [16, 16],
+                      "keypoints": 16},
+    "once_c16_kp16_s22": {**BASE, "placement": "once", "keypoint_channels": [16, 16],
+                          "keypoints": 16, "keypoint_strides": [2, 2]},
 }
 
 

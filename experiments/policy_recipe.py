@@ -26,6 +26,7 @@ One JSON row per arm goes to ``--out``; ``--summary`` prints the table. Arms are
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import subprocess
@@ -37,6 +38,8 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from policy_curve import mowm as run_stage  # noqa: E402 (the same runner and log)
+
+from mowm.policy.perception import PerceptionSettings  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("pretrain_encoder", "latent_wm", "latent_decoder", "pixel_wm")
@@ -171,8 +174,7 @@ VARIANT_KEYS = {"state": ("scene_tokens", "scene_relative", "scene_text", "scene
                           "scene_layout"),
                 "none": ("frame_channels",)}
 #: the frame front-end's settings (any image variant): under policy.perception
-PERCEPTION_KEYS = ("keypoints", "keypoint_channels", "aux_objects", "perceived_objects",
-                   "placement")
+PERCEPTION_KEYS = tuple(f.name for f in dataclasses.fields(PerceptionSettings))
 
 
 #: what an arm that does not name them reads: the paper's inputs, as when the arms were run
@@ -190,8 +192,9 @@ def arm_policy(arm: str) -> dict[str, Any]:
         if own:
             policy.setdefault("fusion", {})[variant] = own
     seen = {k: policy.pop(k) for k in PERCEPTION_KEYS if k in policy}
-    if seen:
-        policy["perception"] = seen
+    # the whole form, so that the profile's front-end (on since session 24) adds nothing an
+    # arm does not name: {} (off) or every key, the unnamed at PerceptionSettings' defaults
+    policy["perception"] = {**PerceptionSettings().to_dict(), **seen} if seen else {}
     return policy
 
 

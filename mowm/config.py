@@ -1,9 +1,10 @@
 """Typed, frozen parameters loaded once from ``params.yaml`` and its overlays.
 
-``load_params(*paths)`` deep-merges the YAML files left to right, validates the result against
-``workflow/schemas/params.schema.yaml`` (unknown keys are errors) and builds the dataclasses
-of :mod:`mowm.config_sections` and :mod:`mowm.config_training` (re-exported here), so no raw
-dict travels past this module. It is the only YAML reader of the project.
+``load_params(*paths)`` deep-merges the YAML files left to right (an empty mapping in a later
+file clears the key: ``policy: {perception: {}}`` turns the default front-end off), validates
+the result against ``workflow/schemas/params.schema.yaml`` (unknown keys are errors) and builds
+the dataclasses of :mod:`mowm.config_sections` and :mod:`mowm.config_training` (re-exported
+here), so no raw dict travels past this module. It is the only YAML reader of the project.
 """
 
 from __future__ import annotations
@@ -72,9 +73,11 @@ class Params:
 
 
 def _merge(a: dict, b: dict) -> dict:
+    """``b`` over ``a``, mappings merged key by key; an empty mapping in ``b`` replaces."""
     out = dict(a)
     for k, v in b.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        nested = isinstance(v, dict) and v and isinstance(out.get(k), dict)
+        out[k] = _merge(out[k], v) if nested else v
     return out
 
 

@@ -102,10 +102,10 @@ class Policy(SavedModel):
         self.perception_settings = perception_settings(cfg.perception)
         self.perception: Perception | None = None
         n_tokens_out = self.fusion.out_tokens
-        if self.perception_settings.active:
-            f = type(self.fusion)
-            if not (f.needs_pixel or f.needs_latent or f.needs_frame):
-                raise ValueError(f"policy.perception: the variant {variant!r} reads no camera")
+        f = type(self.fusion)
+        if self.perception_settings.active and (f.needs_pixel or f.needs_latent or f.needs_frame):
+            # a variant without a camera (the `state` diagnostic) has nothing to perceive: it
+            # trains without the front-end, and its saved config says so (perception: {})
             self.perception = Perception(
                 self.perception_settings, dim=cfg.dim, d_text=d_text, heads=cfg.fusion_heads,
                 ffn_mult=cfg.ffn_mult, dropout=cfg.dropout,

@@ -1,6 +1,6 @@
 """Spatial-softmax keypoints of a frame (Levine et al. 2016; robomimic's and Diffusion Policy's
-image readout): a small CNN at half resolution, K feature maps, and for each map the expected
-image coordinate under its softmax, (x_k, y_k) in [-1, 1]. Each keypoint becomes one token,
+image readout): a small CNN (half resolution by default), K feature maps, and for each map the
+expected image coordinate under its softmax, (x_k, y_k) in [-1, 1]. Each keypoint becomes one token,
 ``Linear(x_k, y_k) + e_k`` (a learned embedding per map).
 
 Average pooling to the 4 x 4 token grid keeps only which 16 x 16-pixel cell a feature is in; a
@@ -36,15 +36,22 @@ class SpatialSoftmax(nn.Module):
 
 
 class KeypointTokens(nn.Module):
-    """Frame [B, 3, H, W] in [-1, 1] -> K keypoint tokens [B, K, D]: one stride-2 conv, then
-    stride-1 convs (``channels``), a 1x1 conv to K maps and :class:`SpatialSoftmax`."""
+    """Frame [B, 3, H, W] in [-1, 1] -> K keypoint tokens [B, K, D]: 3x3 convs of widths
+    ``channels`` and ``strides`` (default: one stride-2 conv, then stride 1; ``(2, 2)`` puts
+    the maps at a quarter of the frame's side, a quarter of the later layers' work), a 1x1 conv
+    to K maps and :class:`SpatialSoftmax`."""
 
-    def __init__(self, keypoints: int, channels: tuple[int, ...], dim: int) -> None:
+    def __init__(self, keypoints: int, channels: tuple[int, ...], dim: int,
+                 strides: tuple[int, ...] | None = None) -> None:
         super().__init__()
+        strides = strides if strides is not None else (2,) + (1,) * (len(channels) - 1)
+        if len(strides) != len(channels):
+            raise ValueError(f"keypoint_strides: {list(strides)} needs one stride per width "
+                             f"{list(channels)}")
         layers: list[nn.Module] = []
         c_in = 3
-        for i, c in enumerate(channels):
-            layers += [nn.Conv2d(c_in, c, 3, stride=2 if i == 0 else 1, padding=1),
+        for c, s in zip(channels, strides, strict=True):
+            layers += [nn.Conv2d(c_in, c, 3, stride=s, padding=1),
                        nn.GroupNorm(math.gcd(8, c), c), nn.SiLU()]
             c_in = c
         layers.append(nn.Conv2d(c_in, keypoints, 1))

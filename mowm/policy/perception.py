@@ -49,6 +49,8 @@ class PerceptionSettings:
 
     keypoints: int = 0  # > 0: this many spatial-softmax keypoint tokens of the frame
     keypoint_channels: tuple[int, ...] = (32, 32)  # their CNN (mowm.policy.keypoints)
+    keypoint_strides: tuple[int, ...] | None = None  # each conv's stride, one per width;
+    # None: 2, then 1 (the maps at half the frame's side); (2, 2): at a quarter
     aux_objects: float = 0.0  # > 0: the weight of an auxiliary loss in training, the
     # keypoints -> the frame's objects (AUX_COLUMNS of scene_obs, standardised)
     perceived_objects: bool = False  # also the `state` variant's object tokens of the
@@ -62,6 +64,12 @@ class PerceptionSettings:
         if not self.keypoint_channels or min(self.keypoint_channels) < 1:
             raise ValueError(f"keypoint_channels: {list(self.keypoint_channels)} needs one or "
                              "more widths of at least 1")
+        if self.keypoint_strides is not None and (
+                len(self.keypoint_strides) != len(self.keypoint_channels)
+                or min(self.keypoint_strides) < 1):
+            raise ValueError(f"keypoint_strides: {list(self.keypoint_strides)} needs one stride "
+                             f"of at least 1 per keypoint_channels width "
+                             f"({len(self.keypoint_channels)})")
         if self.aux_objects < 0 or (self.aux_objects > 0 and not self.keypoints):
             raise ValueError(f"aux_objects: {self.aux_objects} must be >= 0, and > 0 only "
                              "with keypoints")
@@ -99,7 +107,8 @@ class Perception(nn.Module):
             raise ValueError("policy.perception: keypoints is 0 (no front-end to build)")
         self.settings, self.image_size = settings, image_size
         k = settings.keypoints
-        self.keypoints = KeypointTokens(k, settings.keypoint_channels, dim)
+        self.keypoints = KeypointTokens(k, settings.keypoint_channels, dim,
+                                        strides=settings.keypoint_strides)
         self.out_tokens = k
         if settings.aux_objects > 0:
             self.aux_head = nn.Linear(2 * k, len(AUX_COLUMNS))

@@ -28,8 +28,9 @@ def branch(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str]]:
         f"clips: {{root: {tmp / 'clips'}, T: 3, interval: 10, stride: 2, image_size: 32}}\n"
         + "".join(f"{s}: {{{k}: {tmp / s}}}\n" for s, k in roots.items()
                   if s not in ("clips", "policy"))
-        # as workflow/params/agilex.yaml: the commanded TCP pose is CALVIN's
-        + f"policy: {{out: {tmp / 'policy'}, commanded_pose: false}}\n"
+        # as workflow/params/agilex.yaml: the commanded TCP pose and the front-end's
+        # auxiliary targets (scene_obs) are CALVIN's
+        + f"policy: {{out: {tmp / 'policy'}, commanded_pose: false, perception: {{}}}}\n"
         + f"tracking: {{uri: 'sqlite:///{tmp / 'mlflow.db'}'}}\n")
     args = ["--params", str(ROOT / "params.yaml"), "--params",
             str(ROOT / "workflow/params/smoke.yaml"), "--params", str(overlay)]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from mowm.policy.keypoints import KeypointTokens, SpatialSoftmax
@@ -27,3 +28,15 @@ def test_keypoint_tokens_move_with_what_the_frame_shows() -> None:
     (ta, xa), (tb, xb) = enc(a), enc(b)
     assert ta.shape == (1, 4, 16)
     assert xa.shape == (1, 4, 2) and not torch.allclose(xa, xb) and not torch.allclose(ta, tb)
+
+
+def test_strides_set_the_maps_side() -> None:
+    """The default keeps the maps at half the frame's side; ``(2, 2)`` at a quarter."""
+    frame = torch.rand(2, 3, 16, 16)
+    default, quarter = KeypointTokens(4, (8, 8), dim=16), KeypointTokens(4, (8, 8), 16, (2, 2))
+    assert default.cnn(frame).shape[-2:] == (8, 8)
+    assert quarter.cnn(frame).shape[-2:] == (4, 4)
+    tokens, xy = quarter(frame)
+    assert tokens.shape == (2, 4, 16) and xy.abs().max() <= 1.0
+    with pytest.raises(ValueError, match="keypoint_strides"):
+        KeypointTokens(4, (8, 8), 16, (2,))

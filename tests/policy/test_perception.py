@@ -39,6 +39,13 @@ def test_keypoint_tokens_of_the_frame_train() -> None:
         p(torch.rand(2, 3, IMAGE // 2, IMAGE // 2))
 
 
+def test_keypoint_strides_reach_the_cnn() -> None:
+    p = _perception({"keypoints": 5, "keypoint_channels": [8, 8], "keypoint_strides": [2, 2]})
+    assert [c.stride for c in p.keypoints.cnn if isinstance(c, torch.nn.Conv2d)][:2] == \
+        [(2, 2), (2, 2)]
+    assert p(torch.rand(2, 3, IMAGE, IMAGE)).shape == (2, 5, tiny_cfg().dim)
+
+
 def test_the_auxiliary_loss_trains_the_keypoints_on_the_objects() -> None:
     p = _perception({**AUX, "keypoint_channels": [8, 8]})
     assert p.aux_inputs() == ("scene_obs",)
@@ -72,6 +79,8 @@ def test_perceived_objects_are_object_tokens_of_the_read_out() -> None:
 
 
 @pytest.mark.parametrize("bad", [{"keypoints": -1}, {"keypoint_channels": [0]},
+                                 {"keypoints": 2, "keypoint_strides": [2]},
+                                 {"keypoints": 2, "keypoint_strides": [2, 0]},
                                  {"aux_objects": 1.0},
                                  {"keypoints": 2, "perceived_objects": True},
                                  {"keypoints": 2, "placement": "twice"},
@@ -136,10 +145,14 @@ def test_placement_once_reads_the_frame_tokens_once(head: str) -> None:
             assert sizes[v, "every_step"] - sizes[v, "once"] == (T - 1) * 3 * TOKEN_DIM
 
 
-def test_a_variant_without_a_camera_refuses_it() -> None:
-    with pytest.raises(ValueError, match="policy.perception: the variant 'state' reads no "
-                                         "camera"):
-        Policy(tiny_cfg(perception=KP), "state", **DIMS, T=T, chunk=8)
+def test_a_variant_without_a_camera_trains_without_it() -> None:
+    """``state`` reads no camera: the profile's front-end does not apply to it."""
+    torch.manual_seed(0)
+    p = Policy(tiny_cfg(perception=KP), "state", **DIMS, T=T, chunk=8)
+    torch.manual_seed(0)
+    plain = Policy(tiny_cfg(), "state", **DIMS, T=T, chunk=8)
+    assert p.perception is None and "frame" not in p.needs()
+    assert [n for n, _ in p.named_parameters()] == [n for n, _ in plain.named_parameters()]
 
 
 @pytest.mark.parametrize("variant,placement", [("none", "every_step"), ("concat", "every_step"),

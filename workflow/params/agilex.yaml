@@ -16,6 +16,8 @@ clips:
                            # (experiments/agilex_closed_loop.py)
 policy:                    # `state` reads CALVIN's scene_obs, which AgileX clips lack
   variants: [none, pixel_only, latent_only, cross_attn, concat, adaptive]
+  perception: {}           # off: its auxiliary loss reads CALVIN's scene_obs, which AgileX
+                           # clips lack (the recipe of reports/agilex/table3.md)
   steps: 1500              # the recipe reports/agilex/table3.md was measured with (the CALVIN
   batch_size: 256          # default moved to 6,000 x 64 after it; not measured on AgileX)
   commanded_pose: false    # CALVIN's TCP-pose offset (mowm.policy.normalize); AgileX actions

@@ -74,6 +74,7 @@ features:
 policy:                    # stage 2: 7,000 steps of batch 28, AdamW lr 1e-4, weight decay 0.05
   steps: 7000
   batch_size: 28
+  perception: {}           # the paper's policy: Phi_final and the text, no frame front-end
   lr: 1.0e-4
   weight_decay: 0.05
   warmup: 500

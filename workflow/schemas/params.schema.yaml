@@ -241,6 +241,7 @@ properties:
         properties:
           keypoints: {type: integer, minimum: 0}
           keypoint_channels: {type: array, items: {type: integer, minimum: 1}, minItems: 1}
+          keypoint_strides: {type: [array, "null"], items: {type: integer, minimum: 1}, minItems: 1}
           aux_objects: {type: number, minimum: 0}
           perceived_objects: {type: boolean}
           placement: {type: string, enum: [every_step, once]}
