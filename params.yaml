@@ -192,19 +192,12 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
                            # `state` task success 0.32 / 0.35 (two seeds, 102 starts, with
                            # the two keys below) against 0.088 for the MLP of scene_obs (the
                            # model of a77dee6's reports; policy_recipe.md, sessions 11-18)
-  perception:              # a frame front-end for every image variant (mowm.policy.perception;
-                           # {}: off, the paper's). Keypoints, the auxiliary object loss and
-                           # perceived objects: `none` task success 0.216 / 0.196 / 0.245 (three
-                           # seeds) against 0.147 / 0.137 / 0.147 off; this cheap form (16
-                           # keypoints, maps at 16 x 16, read once) costs 1.46-1.48x the plain
-                           # training step (policy_recipe.md, sessions 20-24). `state` has no
-                           # camera and trains without it
-    keypoints: 16
-    keypoint_channels: [16, 16]
-    keypoint_strides: [2, 2]
-    aux_objects: 1.0
-    perceived_objects: true
-    placement: once
+  perception: {}           # a frame front-end for every image variant (mowm.policy.perception;
+                           # {}: off, the paper's policy). workflow/params/perception.yaml turns
+                           # on its cheap form: `none` task success 0.216 / 0.196 / 0.245 (three
+                           # seeds) against 0.147 / 0.137 / 0.147 off, but the main job takes
+                           # ~30 minutes more, past its 90-minute budget (policy_recipe.md,
+                           # sessions 20-24)
   head: transformer        # eps_theta: transformer (a token per action) | mlp (FiLM MLP)
   head_width: 128          # the denoiser's width
   head_depth: 3

@@ -161,6 +161,21 @@ ARMS: dict[str, str] = {
                                                       "aux_objects: 1.0, perceived_objects: "
                                                       "true, placement: once, "
                                                       "commanded_pose: true, text: task",
+    # session 24: maps at 16 x 16 (keypoint_strides [2, 2]), and 16 keypoints: the default form
+    "b64_lr1e-3_6000_kp32c16s22_aux1_obj_cmd_task_once": "steps: 6000, batch_size: 64, "
+                                                         "lr: 0.001, warmup: 100, keypoints: "
+                                                         "32, keypoint_channels: [16, 16], "
+                                                         "keypoint_strides: [2, 2], "
+                                                         "aux_objects: 1.0, perceived_objects: "
+                                                         "true, placement: once, "
+                                                         "commanded_pose: true, text: task",
+    "b64_lr1e-3_6000_kp16c16s22_aux1_obj_cmd_task_once": "steps: 6000, batch_size: 64, "
+                                                         "lr: 0.001, warmup: 100, keypoints: "
+                                                         "16, keypoint_channels: [16, 16], "
+                                                         "keypoint_strides: [2, 2], "
+                                                         "aux_objects: 1.0, perceived_objects: "
+                                                         "true, placement: once, "
+                                                         "commanded_pose: true, text: task",
     "b256_lr1e-3_1500_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                              "text: task",
     "b256_lr1e-3_1500_cmd_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "

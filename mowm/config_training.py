@@ -11,13 +11,6 @@ from typing import Any
 
 from mowm.config_sections import ParamsError, _check_precision
 
-#: the default profile's frame front-end (policy.perception): 16 keypoints of a 16 / 16-wide
-#: CNN with maps at a quarter of the frame's side, the auxiliary object loss, perceived object
-#: tokens, read once by the head (experiments/results/policy_recipe.md, sessions 20-24)
-DEFAULT_PERCEPTION: dict[str, Any] = {
-    "keypoints": 16, "keypoint_channels": [16, 16], "keypoint_strides": [2, 2],
-    "aux_objects": 1.0, "perceived_objects": True, "placement": "once"}
-
 
 @dataclass(frozen=True, kw_only=True)
 class TrainSection:
@@ -156,10 +149,10 @@ class PolicyConfig(TrainSection):
         default_factory=lambda: {"state": {"scene_tokens": "objects"}})
     # a frame front-end added to any image variant: keypoint tokens, an auxiliary object loss,
     # perceived object tokens (mowm.policy.perception.PerceptionSettings declares the keys);
-    # {}: off (the paper's policy). The default profile's is the cheap form measured in
-    # experiments/results/policy_recipe.md (sessions 20-24); `state` reads no camera and
-    # trains without it
-    perception: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_PERCEPTION))
+    # {}: off (the paper's policy), the default; workflow/params/perception.yaml turns on its
+    # cheap form (experiments/results/policy_recipe.md, sessions 20-24); `state` reads no
+    # camera and trains without it
+    perception: dict[str, Any] = field(default_factory=dict)
     head: str = "transformer"  # eps_theta's network: transformer | mlp (mowm.policy.denoisers)
     head_width: int = 128  # the denoiser's width
     head_depth: int = 3

@@ -115,15 +115,17 @@ def test_later_overlay_wins(tmp_path: Path) -> None:
 
 
 def test_an_empty_mapping_clears_and_a_partial_one_merges(tmp_path: Path) -> None:
-    """``policy: {perception: {}}`` turns the default front-end off; a mapping with keys
-    changes only those."""
-    assert load_params(PARAMS).policy.perception["keypoints"] > 0
+    """``policy: {perception: {}}`` turns a front-end an earlier file set off; a mapping with
+    keys changes only those."""
+    on = ROOT / "workflow/params/perception.yaml"
+    assert load_params(PARAMS).policy.perception == {}
+    assert load_params(PARAMS, on).policy.perception["keypoints"] == 16
     off = _yaml(tmp_path, "policy: {perception: {}}\n", "off.yaml")
-    assert load_params(PARAMS, off).policy.perception == {}
+    assert load_params(PARAMS, on, off).policy.perception == {}
     kp = _yaml(tmp_path, "policy: {perception: {keypoints: 8}}\n", "kp.yaml")
-    merged = load_params(PARAMS, kp).policy.perception
+    merged = load_params(PARAMS, on, kp).policy.perception
     assert merged["keypoints"] == 8 and merged["placement"] == "once"
-    assert load_params(PARAMS, off, kp).policy.perception == {"keypoints": 8}
+    assert load_params(PARAMS, on, off, kp).policy.perception == {"keypoints": 8}
 
 
 def test_unknown_key_names_key_and_file(tmp_path: Path) -> None:

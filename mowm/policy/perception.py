@@ -20,8 +20,11 @@ N_s tokens, so a world-model variant's head reads its T' future steps and where 
 now; with ``placement: once`` the head reads them once besides Phi_final
 (:class:`~mowm.policy.head.HeadCondition`'s ``extra``, their own position embeddings): the same
 information at a T'-th of the head's extra context (for ``none``, T' = 1, the transformer
-head's context is the same size either way). Off (``keypoints: 0``, the default) the policy
-has no such module and is the paper's.
+head's context is the same size either way). ``keypoint_strides: [2, 2]`` puts the keypoint
+maps at a quarter of the frame's side. Off (``keypoints: 0``, the dataclass's default, or
+``policy.perception: {}``, the default profile's) the policy has no such module and is the
+paper's; ``workflow/params/perception.yaml`` turns on its cheap form (16 keypoints, strides
+2 / 2, ``once``).
 """
 
 from __future__ import annotations
