@@ -195,9 +195,10 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
   perception: {}           # a frame front-end for every image variant (mowm.policy.perception;
                            # {}: off, the paper's policy). workflow/params/perception.yaml turns
                            # on its cheap form: `none` task success 0.216 / 0.196 / 0.245 (three
-                           # seeds) against 0.147 / 0.137 / 0.147 off, but the main job takes
-                           # ~30 minutes more, past its 90-minute budget (policy_recipe.md,
-                           # sessions 20-24)
+                           # seeds) against 0.147 / 0.137 / 0.147 off, but the main job took
+                           # 116 against 88 minutes, past its 90-minute budget, with no gain
+                           # outside noise in its own evaluation (policy_recipe.md, sessions
+                           # 20-24)
   head: transformer        # eps_theta: transformer (a token per action) | mlp (FiLM MLP)
   head_width: 128          # the denoiser's width
   head_depth: 3

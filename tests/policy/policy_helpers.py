@@ -18,8 +18,8 @@ STATE_KEYS = ("scene_tokens", "scene_relative", "scene_text", "scene_yaw", "scen
 def tiny_cfg(**kw: object) -> PolicyConfig:
     """Tiny sizes; eq. 7's epsilon target (the default profile's is ``sample``) and no
     commanded pose (the default profile reads it; the batches here have no ``target_obs``), no
-    frame front-end unless ``perception`` names one (the default profile has one). Keywords of
-    :data:`STATE_KEYS` go to ``fusion.state``."""
+    frame front-end unless ``perception`` names one (workflow/params/perception.yaml has one).
+    Keywords of :data:`STATE_KEYS` go to ``fusion.state``."""
     state = {k: kw.pop(k) for k in STATE_KEYS if k in kw}
     fusion: dict[str, object] = {"none": {"frame_channels": (8, 8)}}
     if state:
