@@ -247,6 +247,7 @@ stages:
         - eval.scene
         - eval.chain_length
         - eval.workers
+        - eval.threads
         - eval.batch
         - eval.video_size
         - rollout.seeds
@@ -277,6 +278,7 @@ stages:
         - sim
         - eval.chain_length
         - eval.workers
+        - eval.threads
         - eval.batch
         - eval.video_size
         - rollout

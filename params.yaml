@@ -58,7 +58,10 @@ eval:                      # CALVIN-protocol evaluation (`mowm eval`)
   chain_length: 5
   num_sequences: 100
   scene: D
-  workers: 2
+  workers: 1               # processes of one evaluation (`mowm eval`, `rollout-policy`), sharing
+  threads: 1               # these torch threads (null: base.threads); outcomes depend on neither.
+                           # One of one thread: Snakemake runs two at once, or one beside a
+                           # training, where two workers waited for both cores (README)
   batch: 8                 # chains a worker rolls out together, their chunks planned as one
                            # batch (fixed blocks of consecutive chains: mowm.eval.lockstep):
                            # 2.1x faster seen chains for `concat`, 1.6x for `state` (README)
@@ -79,7 +82,8 @@ eval_tasks:                # `mowm eval-tasks`: single-task success (the per-tas
   tasks: null              # null: all 34 CALVIN tasks
   starts: 1                # per task, the scenes in turn (34 starts)
   ep_len: 270
-  workers: 2
+  workers: 1               # as eval.workers, eval.threads
+  threads: 1
   batch: 8                 # starts a worker runs together in lockstep (as eval.batch)
 
 sim_report:                # `mowm sim report`: expert success per task and scene

@@ -2,7 +2,7 @@
 
 Each stage module exposes ``register(subparsers)`` that adds its subcommand with a ``func``;
 the function receives the parsed arguments and the loaded :class:`~mowm.config.Params`. A stage
-command runs with ``base.threads`` torch threads (``train-policy``: ``policy.threads``).
+command runs with ``base.threads`` torch threads, or its section's own (:func:`command_threads`).
 """
 
 from __future__ import annotations
@@ -91,6 +91,17 @@ def pin_threads(threads: int | None) -> None:
         torch.set_num_threads(threads)
 
 
+def command_threads(command: str, params: Params) -> int | None:
+    """The torch threads of stage ``command``: its section's own ``threads`` where it has one
+    (``train-policy``: policy.threads; the evaluations and ``sim report``: eval.threads,
+    eval_tasks.threads), else ``base.threads``. Snakemake's rules schedule the same count
+    (workflow/rules/common.smk)."""
+    own = {"train-policy": params.policy.threads, "eval": params.eval.threads,
+           "rollout-policy": params.eval.threads, "sim": params.eval.threads,
+           "eval-tasks": params.eval_tasks.threads}.get(command)
+    return own if own is not None else params.base.threads
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -99,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mowm: error: {e}", file=sys.stderr)
         return 2
     if args.command not in UNPINNED:
-        pin_threads(params.base.threads)
+        pin_threads(command_threads(args.command, params))
     try:
         return int(args.func(args, params) or 0)
     except (ValueError, FileNotFoundError, KeyError) as e:

@@ -23,6 +23,11 @@ def _check_precision(value: str | None, key: str, allow_none: bool = True) -> No
                           + (" (or null: base.precision)" if allow_none else ""))
 
 
+def _check_threads(value: int | None, key: str) -> None:
+    if value is not None and value < 1:
+        raise ParamsError(f"{key}: {value} must be >= 1 (or null: base.threads)")
+
+
 @dataclass(frozen=True, kw_only=True)
 class BaseConfig:
     seed: int = 0
@@ -118,7 +123,13 @@ class EvalConfig:
     chain_length: int = 5
     num_sequences: int = 100
     scene: str = "D"
-    workers: int = 2
+    # worker processes of one evaluation (`mowm eval`, `rollout-policy`), sharing ``threads``
+    # torch threads (each ``threads // workers``, at least 1); a chain's outcome never depends
+    # on either (fixed blocks, below). One of one thread: under Snakemake two evaluations run
+    # at once on 2 cores, or one beside a training (policy.threads), where an evaluation of two
+    # workers waits for both cores (README, "Where the time goes")
+    workers: int = 1
+    threads: int | None = 1  # None: base.threads
     # chains one worker rolls out together in lockstep, the planner sampling their chunks as
     # one batch (mowm.eval.lockstep); chains are grouped in fixed blocks of consecutive
     # indices, so an outcome depends on its block, never on the worker count
@@ -130,6 +141,7 @@ class EvalConfig:
     def __post_init__(self) -> None:
         if self.batch < 1:
             raise ParamsError(f"eval.batch: {self.batch} must be >= 1")
+        _check_threads(self.threads, "eval.threads")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -162,7 +174,8 @@ class EvalTasksConfig:
     tasks: tuple[str, ...] | None = None  # None: all 34 CALVIN tasks
     starts: int = 1  # per task (start k of task i on scenes[(i * starts + k) % len(scenes)])
     ep_len: int = 270
-    workers: int = 2
+    workers: int = 1  # as eval.workers and eval.threads
+    threads: int | None = 1  # None: base.threads
     batch: int = 8  # starts a worker runs together in lockstep (fixed blocks), as eval.batch
     phrase: str = "eval"  # eval: the held-out evaluation phrase | train: the task's first
     # training phrase (a diagnostic that takes language generalisation out)
@@ -174,6 +187,7 @@ class EvalTasksConfig:
             raise ParamsError(f"eval_tasks.phrase: {self.phrase!r} is not eval|train")
         if self.batch < 1:
             raise ParamsError(f"eval_tasks.batch: {self.batch} must be >= 1")
+        _check_threads(self.threads, "eval_tasks.threads")
 
         unknown = sorted(set(self.tasks or ()) - set(TASK_NAMES))
         if unknown:

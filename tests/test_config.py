@@ -207,3 +207,11 @@ def test_task_text_condition_refuses_paraphrases(tmp_path: Path) -> None:
         load_params(PARAMS, bad)
     with pytest.raises(ParamsError, match=r"policy\.text"):
         load_params(PARAMS, _yaml(tmp_path, "policy: {text: words}\n", "o2.yaml"))
+
+
+@pytest.mark.parametrize("section", ["eval", "eval_tasks"])
+def test_evaluation_threads_are_positive_or_null(tmp_path: Path, section: str) -> None:
+    with pytest.raises(ParamsError, match=rf"'{section}\.threads': 0 is less than the min"):
+        load_params(PARAMS, _yaml(tmp_path, f"{section}: {{threads: 0}}\n"))
+    p = load_params(PARAMS, _yaml(tmp_path, f"{section}: {{threads: null}}\n", "o2.yaml"))
+    assert getattr(p, section).threads is None

@@ -31,7 +31,7 @@ from mowm.eval.chains import SEQUENCES_DIR, get_chains
 from mowm.eval.lockstep import blocks
 from mowm.eval.policy import POLICIES, factory_identity, load_policies
 from mowm.eval.results import ResultsLog, atomic_write_json, summarize, summary_lines
-from mowm.eval.worker import ChainRunner, WorkerSpec, init_worker, run_block
+from mowm.eval.worker import ChainRunner, WorkerSpec, init_worker, run_block, worker_threads
 from mowm.paths import eval_dir
 from mowm.provenance import machine, sources_digest
 
@@ -55,12 +55,9 @@ def _run_pool(spec: WorkerSpec, todo: Sequence[Block], workers: int
     """Blocks of chains evaluated by ``workers`` processes, their chains yielded as each block
     finishes. After a failure the pending blocks are cancelled, the running ones still
     delivered, then the error re-raised."""
-    import torch
-
     ctx = multiprocessing.get_context(MP_CONTEXT)
-    threads = max(1, torch.get_num_threads() // workers)  # of base.threads (the CLI pins it)
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker,
-                             initargs=(spec, threads))
+                             initargs=(spec, worker_threads(workers)))
     error: BaseException | None = None
     try:
         futures = [ex.submit(run_block, block) for block in todo]
@@ -148,7 +145,9 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
         finished = [log.chains[i] for i in sorted(log.chains) if i in wanted]
     summary = summarize(finished, ev.chain_length)
     summary.update(policy=policy, scene=scene, ep_len=ev.ep_len, chain_length=ev.chain_length,
-                   sequences=str(seq_path), workers=workers, batch=ev.batch,
+                   sequences=str(seq_path), workers=workers,
+                   worker_threads=worker_threads(min(workers, max(len(todo_blocks), 1))),
+                   batch=ev.batch,
                    resumed=len(wanted) - len(todo),
                    elapsed_s=round(time.perf_counter() - t0, 2),
                    chain_seconds=round(sum(r.get("seconds", 0.0) for r in finished), 2),

@@ -98,7 +98,7 @@ def pool(params: Params, per_seed: dict[int, dict[str, Any]], out: Path,
                      if len(done) > 1 else 0.0),
         elapsed_s=round(sum(p["elapsed_s"] for p in per_seed.values()), 2),
         chain_seconds=round(sum(p["chain_seconds"] for p in per_seed.values()), 2),
-        machine=first.get("machine"))
+        machine=first.get("machine"), worker_threads=first.get("worker_threads"))
     return summary
 
 
@@ -128,7 +128,9 @@ def evaluate_seeds(params: Params, policy: str, out: str | Path, *, split: str =
                           "elapsed_s": sum(p["elapsed_s"] for p in parts),
                           "chain_seconds": sum(p["chain_seconds"] for p in parts),
                           "machine": next((p["machine"] for p in parts if p.get("machine")),
-                                          None)}
+                                          None),
+                          "worker_threads": next((p["worker_threads"] for p in parts
+                                                  if p.get("worker_threads")), None)}
     summary = pool(params, per_seed, out, split)
     summary["wall_s"] = round(time.perf_counter() - t0, 2)
     atomic_write_json(out / "results.json", summary)

@@ -38,6 +38,7 @@ from tqdm import tqdm
 from mowm.config import Params
 from mowm.eval.lockstep import Request, blocks, run_lockstep, run_serial
 from mowm.eval.results import ResultsLog, atomic_write_json
+from mowm.eval.worker import worker_threads
 from mowm.sim.language import EVAL_ANNOTATIONS, TRAIN_ANNOTATIONS
 from mowm.sim.task_specs import TASK_NAMES
 
@@ -203,9 +204,7 @@ def _records(params: Params, policy: str, ep_len: int, seed: int, todo: Sequence
         finally:
             runner.close()
         return
-    import torch
-
-    threads = max(1, torch.get_num_threads() // workers)
+    threads = worker_threads(workers)
     # jobs are ordered by scene, so each worker mostly keeps its envs
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init,
@@ -266,11 +265,12 @@ def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
         # (each start meets the batch it would have met), only the missing are appended
         todo_blocks = [b for b in blocks(jobs, cfg.batch)
                        if any(j[0] not in log.chains for j in b)]
+        n_workers = min(cfg.workers, max(len(todo_blocks), 1))
         bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), unit="start",
                    desc=f"eval-tasks {policy}", disable=not progress, file=sys.stderr)
         try:
             for rec in _records(params, policy, cfg.ep_len, params.base.seed, todo_blocks,
-                                min(cfg.workers, max(len(todo_blocks), 1))):
+                                n_workers):
                 if rec["index"] in log.chains:
                     continue  # a finished start of a block that ran again
                 log.append(rec)
@@ -280,6 +280,7 @@ def evaluate_tasks(params: Params, policy: str, out: str | Path, *,
         records = [log.chains[i] for i in sorted(log.chains)]
     summary = summarize_tasks(records)
     summary.update(policy=policy, scenes=list(cfg.scenes), starts_per_task=cfg.starts,
+                   workers=cfg.workers, worker_threads=worker_threads(n_workers),
                    ep_len=cfg.ep_len, seed=params.base.seed, phrase=cfg.phrase,
                    elapsed_s=round(time.perf_counter() - t0, 2), machine=machine())
     atomic_write_json(out / "results.json", summary)

@@ -174,6 +174,16 @@ class ChainRunner:
 _RUNNER: ChainRunner | None = None
 
 
+def worker_threads(workers: int) -> int:
+    """The torch threads of each of ``workers`` evaluation processes: this process's (the CLI
+    pins eval.threads) shared among them, at least one each. A serial run (one worker) keeps
+    them all. The count decides a result's bits with the CPU (mowm.provenance.machine)."""
+    import torch
+
+    n = torch.get_num_threads()
+    return n if workers <= 1 else max(1, n // workers)
+
+
 def init_worker(spec: WorkerSpec, threads: int | None = None) -> None:
     """Process-pool initializer: build this process's env and policy, with ``threads`` torch
     threads (the parent's share: workers that each take all cores oversubscribe them, and

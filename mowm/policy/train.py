@@ -146,10 +146,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace, params: Params) -> int:
-    """CLI entry; 0 on success. Trains on ``policy.threads`` torch threads (if set)."""
-    from mowm.cli import pin_threads
-
-    pin_threads(params.policy.threads)
+    """CLI entry; 0 on success. Trains on ``policy.threads`` torch threads (if set: the CLI
+    pins them, :func:`mowm.cli.command_threads`)."""
     s = train_policy(params, args.variant, progress=not args.no_progress)
     m = s["metrics"]
     print(f"train-policy {args.variant}: {m['step']} steps, {s['parameters'] / 1e6:.2f}M "

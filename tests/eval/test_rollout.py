@@ -212,6 +212,24 @@ def test_results_do_not_depend_on_workers(tmp_path: Path) -> None:
     assert len(outcome("pool")) == 3
 
 
+@pytest.mark.parametrize(("threads", "workers", "want"), [(1, 1, 1), ("null", 1, 2), (2, 2, 1)])
+def test_the_cli_evaluates_on_eval_threads(tmp_path: Path, threads: object, workers: int,
+                                           want: int) -> None:
+    """``mowm eval`` pins eval.threads (null: base.threads) whatever the engine exports, shares
+    them among its workers, and results.json records a worker's count (it decides the bits)."""
+    overlay = tmp_path / "o.yaml"
+    overlay.write_text(f"base: {{threads: 2}}\neval: {{threads: {threads}, workers: {workers}, "
+                       "chain_length: 1, ep_len: 20, videos: 0, batch: 1}\n")
+    out = tmp_path / "out"
+    subprocess.run([sys.executable, "-m", "mowm.cli", "eval", "--params",
+                    str(ROOT / "params.yaml"), "--params", str(overlay), "--policy", "expert",
+                    "--scene", "D", "--num-sequences", "2", "--out", str(out), "--no-progress"],
+                   cwd=tmp_path, env={**os.environ, "OMP_NUM_THREADS": "3"}, check=True,
+                   capture_output=True, timeout=300)
+    summary = json.loads((out / "results.json").read_text())
+    assert summary["worker_threads"] == want and summary["workers"] == workers
+
+
 def test_lockstep_blocks_give_the_expert_the_same_chains(tmp_path: Path) -> None:
     """eval.batch 3: blocks of chains in lockstep, one env each; the expert's chains (it plans
     per env, nothing batched) are those of the one-at-a-time run, and the header names the

@@ -20,12 +20,15 @@ eval:                      # CALVIN's protocol: 1,000 chains of 5 subtasks, EP_L
   ep_len: 360
   scene: D
   workers: 8
+  threads: null            # every core a job gets, shared by the workers
 rollout:                   # the same chains for every variant (3 seeds x 334 = 1,002)
   seeds: [0, 1, 2]
   num_sequences: 334
   ep_len: 360
 eval_tasks:
   ep_len: 360
+  workers: 2
+  threads: null
 clips:                     # SVD at 256 px and 16 frames (the current one + 15), as VPP
   image_size: 256
   T: 15

@@ -45,6 +45,13 @@ AGILEX_STAGE_PARAMS = _stage_params("workflow/agilex/dvc.yaml")  # the AgileX-on
 THREADS = config["base"].get("threads") or workflow.cores
 
 
+def eval_threads(section):
+    """An evaluation's scheduled cores (section eval or eval_tasks): the torch threads its
+    command pins (``threads``; null: THREADS), or its worker processes where they are more
+    (each takes at least one thread; mowm.cli.command_threads)."""
+    return max(config[section].get("threads") or THREADS, config[section]["workers"])
+
+
 def _canonical(value, template):
     """``value`` with every mapping's keys in params.yaml's order (``template``; keys it lacks
     after them, sorted). Snakemake's params trigger compares reprs, and the merged config's key

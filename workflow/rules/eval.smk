@@ -21,7 +21,7 @@ rule eval_expert:
         f"benchmarks/eval_expert/{PROFILE}_{{scene}}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: config["eval"]["workers"]
+    threads: eval_threads("eval")
     shell:
         "mowm eval --policy expert --scene {wildcards.scene}"
         " --out {params.out} {params.params} > {log} 2>&1"
@@ -42,6 +42,6 @@ rule sim_report:
         f"benchmarks/sim_report/{PROFILE}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: config["eval"]["workers"]
+    threads: eval_threads("eval")
     shell:
         "mowm sim report --out {output.table} {params.params} > {log} 2>&1"

@@ -55,6 +55,9 @@ rule train_policy:
     conda:
         "../envs/mowm.yaml"
     threads: config["policy"].get("threads") or THREADS
+    # every training before any evaluation, in policy.variants' order (the default lists
+    # `state`, the shortest, last): the evaluations of finished variants fill the cores
+    priority: lambda wc: 1 + VARIANTS[::-1].index(wc.variant)
     shell:
         "mowm train-policy --variant {wildcards.variant} --no-progress {params.params}"
         " > {log} 2>&1"
@@ -75,7 +78,7 @@ rule rollout_policy:
         f"benchmarks/rollout_policy/{PROFILE}_{{variant}}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: config["eval"]["workers"]
+    threads: eval_threads("eval")
     shell:
         "mowm rollout-policy --variant {wildcards.variant} --no-progress --out {output}"
         " {params.params} > {log} 2>&1"
@@ -96,7 +99,7 @@ rule rollout_policy_seen:
         f"benchmarks/rollout_policy_seen/{PROFILE}_{{variant}}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: config["eval"]["workers"]
+    threads: eval_threads("eval")
     shell:
         "mowm rollout-policy --variant {wildcards.variant} --split seen --no-progress"
         " --out {output} {params.params} > {log} 2>&1"
@@ -117,7 +120,7 @@ rule eval_tasks:
         f"benchmarks/eval_tasks/{PROFILE}_{{variant}}.tsv"
     conda:
         "../envs/mowm.yaml"
-    threads: config["eval_tasks"]["workers"]
+    threads: eval_threads("eval_tasks")
     shell:
         "mowm eval-tasks --variant {wildcards.variant} --no-progress --out {output}"
         " {params.params} > {log} 2>&1"

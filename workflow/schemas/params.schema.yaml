@@ -61,6 +61,7 @@ properties:
       num_sequences: {type: integer, minimum: 1}
       scene: {type: string, enum: [A, B, C, D]}
       workers: {type: integer, minimum: 1}
+      threads: {type: [integer, "null"], minimum: 1}
       batch: {type: integer, minimum: 1}
       videos: {type: integer, minimum: 0}
       video_size: {type: integer, minimum: 16, maximum: 512}
@@ -83,6 +84,7 @@ properties:
       starts: {type: integer, minimum: 1}
       ep_len: {type: integer, minimum: 1}
       workers: {type: integer, minimum: 1}
+      threads: {type: [integer, "null"], minimum: 1}
       batch: {type: integer, minimum: 1}
       phrase: {type: string, enum: [eval, train]}
   sim_report:
