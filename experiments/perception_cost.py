@@ -11,6 +11,8 @@ python experiments/perception_cost.py --variants none concat pixel_only cross_at
 python experiments/perception_cost.py --parts --forms once once_c16   # the front-end alone
 python experiments/perception_cost.py --variants none concat --forms off once_c16 once_c16_s22 \
     once_c16_kp16 once_c16_kp16_s22 --out experiments/results/perception_cost.jsonl  # session 24
+python experiments/perception_cost.py --forms off once_c16_kp16_s22 --threads 2   # session 25:
+    # two threads, and (twice at once, --beside ...) one thread beside a neighbour
 ```
 """
 
@@ -96,12 +98,16 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (train-policy: 1)")
+    ap.add_argument("--beside", default=None,
+                    help="a label recorded in the rows: what shared the machine (e.g. 'another "
+                         "process of this script', to measure a neighbour's cost)")
     ap.add_argument("--parts", action="store_true",
                     help="time the front-end alone instead (forward + backward, bf16 and fp32)")
     args = ap.parse_args()
     from mowm.config import load_params
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(args.threads)
     params = load_params(*args.params)
     if args.parts:
         parts(params.policy.batch_size, params.clips.image_size, args.forms, args.rounds,
@@ -115,7 +121,8 @@ def main() -> None:
         rows.append({"variant": v, "form": f, "perception": FORMS[f], "ms_per_step": ms[v, f],
                      "gflop_per_step": flops / 1e9,
                      "ratio_to_off": ms[v, f] / off if off else None,
-                     "batch_size": params.policy.batch_size, "threads": 1})
+                     "batch_size": params.policy.batch_size, "threads": args.threads,
+                     **({"beside": args.beside} if args.beside else {})})
         print(f"{v:12s} {f:11s} {ms[v, f]:7.1f} ms/step  {flops / 1e9:6.1f} GFLOP"
               + (f"  x{ms[v, f] / off:.2f} of off" if off else ""))
     if args.out:
