@@ -127,7 +127,7 @@ class EvalConfig:
     # torch threads (each ``threads // workers``, at least 1); a chain's outcome never depends
     # on either (fixed blocks, below). One of one thread: under Snakemake two evaluations run
     # at once on 2 cores, or one beside a training (policy.threads), where an evaluation of two
-    # workers waits for both cores (README, "Where the time goes")
+    # workers waits for both cores (README, under the timing table)
     workers: int = 1
     threads: int | None = 1  # None: base.threads
     # chains one worker rolls out together in lockstep, the planner sampling their chunks as
