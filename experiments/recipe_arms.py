@@ -138,6 +138,13 @@ ARMS: dict[str, str] = {
                                                          "aux_objects: 1.0, perceived_objects: "
                                                          "true, placement: once, "
                                                          "commanded_pose: true, text: task",
+    # session 25: the maps at 16 x 16 cost the gain; 16 keypoints at 32 x 32 (strides 2, 1)
+    "b64_lr1e-3_6000_kp16c16_aux1_obj_cmd_task_once": "steps: 6000, batch_size: 64, "
+                                                      "lr: 0.001, warmup: 100, keypoints: 16, "
+                                                      "keypoint_channels: [16, 16], "
+                                                      "aux_objects: 1.0, perceived_objects: "
+                                                      "true, placement: once, "
+                                                      "commanded_pose: true, text: task",
     "b256_lr1e-3_1500_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
                              "text: task",
     "b256_lr1e-3_1500_cmd_task": "steps: 1500, batch_size: 256, lr: 0.001, warmup: 100, "
