@@ -69,3 +69,44 @@ def test_it_prints_the_experiments_runs_in_model_training_mode(
     assert main(["ui", "--params", PARAMS, "--port", "5124"]) == 0
     assert "open http://127.0.0.1:5124/ " in capsys.readouterr().err
     assert empty.stat().st_size == 0
+
+
+def test_serve_execs_a_tracking_server_with_its_artifact_root(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--serve`` on a store that does not exist yet: MLflow makes it; artifacts default to
+    ``mlartifacts/`` beside the database and are served (proxied) by the server."""
+    db = tmp_path / "team.db"
+    calls: list[list[str]] = []
+    monkeypatch.setattr(os, "execv", lambda exe, argv: calls.append(argv))
+    assert main(["ui", "--params", PARAMS, "--serve", "--store", f"sqlite:///{db}",
+                 "--host", "0.0.0.0", "--port", "5125", "--allowed-hosts", "node1:5125"]) == 0
+    assert calls == [[sys.executable, "-m", "mlflow", "server", "--backend-store-uri",
+                      f"sqlite:///{db}", "--host", "0.0.0.0", "--port", "5125", "--workers", "1",
+                      "--serve-artifacts", "--artifacts-destination",
+                      str(tmp_path / "mlartifacts"), "--allowed-hosts", "node1:5125"]]
+    assert not db.exists()
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["--store", "http://10.0.0.5:5000"], "serves its own UI"),
+    (["--serve", "--store", "sqlite:////no/such/folder/team.db"], "/no/such/folder"),
+    (["--artifacts", "art"], "needs --serve"),
+])
+def test_stores_it_cannot_serve_are_one_error(
+        argv: list[str], needle: str, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setattr(os, "execv", lambda *a: pytest.fail(f"exec despite the error: {a}"))
+    assert main(["ui", "--params", PARAMS, *argv]) == 1
+    err = capsys.readouterr().err
+    assert needle in err and err.count("error") == 1, err
+
+
+def test_a_postgresql_store_needs_its_driver(monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "psycopg2" else real(name, *a))
+    assert "pip install psycopg2-binary" in str(ui.store_error("postgresql://u@db/mlflow", True))
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: object())
+    assert ui.store_error("postgresql://u@db/mlflow", True) is None

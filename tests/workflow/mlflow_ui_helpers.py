@@ -39,9 +39,10 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def start_server(wf: Path, port: int, log: Path) -> subprocess.Popen[bytes]:
-    """``mowm ui --port <port>`` in ``wf`` on the store ``<wf>/mlflow.db`` (as the stages of
-    :func:`workflow_helpers.run_snakemake` used it); output to ``log``."""
+def start_server(wf: Path, port: int, log: Path, extra: tuple[str, ...] = ()
+                 ) -> subprocess.Popen[bytes]:
+    """``mowm ui --port <port> <extra>`` in ``wf`` on the store ``<wf>/mlflow.db`` (as the
+    stages of :func:`workflow_helpers.run_snakemake` used it); output to ``log``."""
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
     env["MLFLOW_TRACKING_URI"] = f"sqlite:///{Path(wf).resolve() / 'mlflow.db'}"
@@ -49,7 +50,7 @@ def start_server(wf: Path, port: int, log: Path) -> subprocess.Popen[bytes]:
     script = Path(sys.executable).parent / "mowm"
     mowm = [str(script)] if script.is_file() else [sys.executable, "-m", "mowm.cli"]
     with open(log, "wb") as out:
-        return subprocess.Popen([*mowm, "ui", "--port", str(port)], cwd=wf, env=env,
+        return subprocess.Popen([*mowm, "ui", "--port", str(port), *extra], cwd=wf, env=env,
                                 stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
 
 
