@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -53,6 +52,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace, params: Params) -> int:
     """CLI entry: pre-train, probe, print the summary; 0 on success."""
     summary = pretrain_encoder(params, progress=not args.no_progress)
+    if summary.get("rank"):  # torchrun's other ranks trained in step; rank 0 reports
+        return 0
     probe = summary["probe"]
     pre, rnd, many = probe["pretrained"]["r2"], probe["random"]["r2"], probe["random_seeds"]
     print(f"pretrain-encoder: {summary['steps']} steps, final loss {summary['loss']:.4f}; "
@@ -190,11 +191,12 @@ def pretrain_encoder(params: Params, *, progress: bool = True,
     from mowm.encoders.jepa import JEPA, jepa_loss
     from mowm.encoders.probe import probe_rows
     from mowm.encoders.vjepa import build_config
-    from mowm.io import remove_stale, replace_dir, write_json_atomic
+    from mowm.io import write_json_atomic
     from mowm.paths import model_dir
     from mowm.tracking import record_model
     from mowm.train import seed_everything
-    from mowm.train.stage import fit_stage
+    from mowm.train.distributed import launch_rank
+    from mowm.train.stage import fit_stage, stage_dir
 
     sec, seed = params.pretrain_encoder, params.base.seed
     train, val = _open(params, "training"), _open(params, "validation")
@@ -204,24 +206,19 @@ def pretrain_encoder(params: Params, *, progress: bool = True,
     model = JEPA(config, mask_ratio=sec.mask_ratio, mask_blocks=sec.mask_blocks,
                  ema_start=sec.ema_start, ema_end=sec.ema_end, total_steps=sec.steps)
     final = model_dir(sec, params)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale(final)
-    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
-    tmp.mkdir()
-    try:
-        logged = {k: asdict(getattr(params, k))
-                  for k in ("base", "clips", "encoder", "pretrain_encoder", "tokens")}
+    logged = {k: asdict(getattr(params, k))
+              for k in ("base", "clips", "encoder", "pretrain_encoder", "tokens")}
+    with stage_dir(final) as tmp:
         result = fit_stage(params, sec, model, train, jepa_loss, tmp, stage=STAGE,
                            eval_fn=make_eval_fn(val_frames, sec.batch_size, seed),
                            eval_every=sec.checkpoint_every, logged=logged, track=track,
                            progress=progress)
+        if launch_rank() != 0:  # torchrun's other ranks trained in step; rank 0 writes
+            return {"steps": result.step, "loss": result.loss, "model_dir": str(final),
+                    "run_id": result.run_id, "rank": launch_rank()}
         model.save_encoder(tmp / ENCODER_DIR)
         summary = run_probe(params, tmp / ENCODER_DIR, train)
         write_json_atomic(tmp / PROBE_FILE, summary)
-        replace_dir(tmp, final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     if track:
         pre, many = summary["pretrained"]["r2"], summary["random_seeds"]
         record_model(result.run_id, STAGE, params.tracking, final / ENCODER_DIR,

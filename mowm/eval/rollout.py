@@ -31,6 +31,7 @@ from mowm.eval.chains import SEQUENCES_DIR, get_chains
 from mowm.eval.lockstep import blocks
 from mowm.eval.policy import POLICIES, factory_identity, load_policies
 from mowm.eval.results import ResultsLog, atomic_write_json, summarize, summary_lines
+from mowm.eval.shards import merge_shards, parse_shard, shard_dir
 from mowm.eval.worker import ChainRunner, WorkerSpec, init_worker, run_block, worker_threads
 from mowm.paths import eval_dir
 from mowm.provenance import machine, sources_digest
@@ -82,13 +83,16 @@ def _run_pool(spec: WorkerSpec, todo: Sequence[Block], workers: int
 def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None,
              num_sequences: int | None = None, workers: int | None = None,
              out: str | Path | None = None, sequences_dir: str | Path = SEQUENCES_DIR,
-             indices: Sequence[int] | None = None, progress: bool = True) -> dict[str, Any]:
+             indices: Sequence[int] | None = None, progress: bool = True,
+             shard: tuple[int, int] | None = None, shard_offset: int = 0) -> dict[str, Any]:
     """Evaluate ``policy`` on the CALVIN chains of ``scene``; returns the summary it writes.
 
     ``scene``, ``num_sequences`` and ``workers`` default to ``params.eval``; ``out`` to
     :func:`mowm.paths.eval_dir`. ``indices``: only these chains of the sequences file (default all;
     the seen split spreads one file's chains over three scenes). Chains already in
-    ``<out>/results.jsonl`` are not run again.
+    ``<out>/results.jsonl`` are not run again, nor those that finished shards hold
+    (:mod:`mowm.eval.shards`). ``shard`` ``(K, N)``: only the blocks whose number plus
+    ``shard_offset`` is ``K`` modulo ``N``, into :func:`mowm.eval.shards.shard_dir`.
 
     Raises:
         KeyError: unknown policy.
@@ -117,15 +121,21 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
                       scene=scene, ep_len=ev.ep_len, seed=ev.sequences_seed, videos=ev.videos,
                       video_size=ev.video_size, video_dir=str(out / "videos"))
     t0 = time.perf_counter()
-    with ResultsLog(out / "results.jsonl", header) as log:
+    where = out if shard is None else shard_dir(out, shard)
+    with ResultsLog(where / "results.jsonl", header) as log:
         wanted = range(len(chains)) if indices is None else sorted(set(indices))
         if any(not 0 <= i < len(chains) for i in wanted):
             raise ValueError(f"chain indices outside the {len(chains)} chains of {seq_path}")
-        todo = [i for i in wanted if i not in log.chains]
         # chains run in fixed blocks of eval.batch; a block with a chain missing (a killed
         # run) runs whole again, so each chain meets the batch it would have met, and only
         # the missing chains are appended
-        todo_blocks = [[(i, *chains[i]) for i in b] for b in blocks(list(wanted), ev.batch)
+        mine = [b for j, b in enumerate(blocks(list(wanted), ev.batch))
+                if shard is None or (j + shard_offset) % shard[1] == shard[0]]
+        if shard is None:
+            merge_shards(log, out)
+        wanted = [i for b in mine for i in b]
+        todo = [i for i in wanted if i not in log.chains]
+        todo_blocks = [[(i, *chains[i]) for i in b] for b in mine
                        if any(i not in log.chains for i in b)]
         bar = tqdm(total=len(wanted), initial=len(wanted) - len(todo), unit="chain",
                    desc=f"eval {policy} {scene}", disable=not progress, file=sys.stderr)
@@ -152,7 +162,9 @@ def evaluate(params: Params, policy: str = "expert", *, scene: str | None = None
                    elapsed_s=round(time.perf_counter() - t0, 2),
                    chain_seconds=round(sum(r.get("seconds", 0.0) for r in finished), 2),
                    machine=machine())
-    atomic_write_json(out / "results.json", summary)
+    if shard is not None:
+        summary["shard"] = f"{shard[0]}/{shard[1]}"
+    atomic_write_json(where / "results.json", summary)
     return summary
 
 
@@ -171,13 +183,15 @@ def run(args: argparse.Namespace, params: Params) -> int:
     scene = args.scene or params.eval.scene
     out = Path(args.out) if args.out else eval_dir(params, args.policy, scene)
     try:
+        shard = parse_shard(args.shard) if args.shard else None
         summary = evaluate(params, args.policy, scene=scene, num_sequences=args.num_sequences,
-                           workers=args.workers, out=out, progress=not args.no_progress)
+                           workers=args.workers, out=out, progress=not args.no_progress,
+                           shard=shard)
     except BrokenProcessPool as e:
         print(f"mowm: error: an evaluation worker died ({e}); finished chains are saved in "
               f"{out / 'results.jsonl'}, rerun to resume", file=sys.stderr)
         return 1
-    print("\n".join(report(summary, out)))
+    print("\n".join(report(summary, out if shard is None else shard_dir(out, shard))))
     return 0
 
 
@@ -198,5 +212,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None,
                    help="output folder (default: results/eval/<policy>_<scene>; "
                         "results/<profile>/eval/... for other profiles)")
+    p.add_argument("--shard", default=None, metavar="K/N",
+                   help="run only shard K of N (0-based) into <out>/shards/K-of-N; the same "
+                        "command without --shard merges the shards (mowm.eval.shards)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -103,10 +103,14 @@ def pool(params: Params, per_seed: dict[int, dict[str, Any]], out: Path,
 
 
 def evaluate_seeds(params: Params, policy: str, out: str | Path, *, split: str = "unseen",
-                   sequences_dir: str | Path = SEQUENCES_DIR,
-                   progress: bool = True) -> dict[str, Any]:
+                   sequences_dir: str | Path = SEQUENCES_DIR, progress: bool = True,
+                   shard: tuple[int, int] | None = None) -> dict[str, Any] | None:
     """Evaluate ``policy`` once per seed of ``rollout.seeds`` on ``split``, then write the pooled
-    summary to ``<out>/results.json`` and return it. Seeds already finished are resumed."""
+    summary to ``<out>/results.json`` and return it. Seeds already finished are resumed.
+    ``shard`` ``(K, N)``: only every ``N``-th block (from ``K``) of all the seeds' and scenes'
+    blocks, each evaluation's into its own shards folder (:mod:`mowm.eval.shards`); returns
+    None and pools nothing (the run without ``shard`` merges them)."""
+    from mowm.eval.lockstep import blocks
     from mowm.eval.rollout import evaluate
 
     out = Path(out)
@@ -114,6 +118,7 @@ def evaluate_seeds(params: Params, policy: str, out: str | Path, *, split: str =
     n = params.rollout.num_sequences
     t0 = time.perf_counter()
     per_seed: dict[int, dict[str, Any]] = {}
+    offset = 0  # blocks before this evaluation's, over every seed and scene: shards balance
     for i, seed in enumerate(params.rollout.seeds):
         sp = seed_params(params, seed, i == 0)
         parts = []
@@ -121,7 +126,11 @@ def evaluate_seeds(params: Params, policy: str, out: str | Path, *, split: str =
             idx = range(j, n, len(scenes))
             if len(idx):
                 parts.append(evaluate(sp, policy, scene=scene, out=d, indices=idx,
-                                      sequences_dir=sequences_dir, progress=progress))
+                                      sequences_dir=sequences_dir, progress=progress,
+                                      shard=shard, shard_offset=offset))
+                offset += len(blocks(list(idx), params.eval.batch))
+        if shard is not None:
+            continue
         recs = seed_records(out, seed, split, scenes)
         per_seed[seed] = {**summarize(recs, params.eval.chain_length), "policy": policy,
                           "scene": ",".join(scenes),
@@ -131,6 +140,8 @@ def evaluate_seeds(params: Params, policy: str, out: str | Path, *, split: str =
                                           None),
                           "worker_threads": next((p["worker_threads"] for p in parts
                                                   if p.get("worker_threads")), None)}
+    if shard is not None:
+        return None
     summary = pool(params, per_seed, out, split)
     summary["wall_s"] = round(time.perf_counter() - t0, 2)
     atomic_write_json(out / "results.json", summary)
@@ -149,8 +160,15 @@ def run(args: argparse.Namespace, params: Params) -> int:
     policy = f"{POLICY_PREFIX}{args.variant}"
     where = params.eval.scene if args.split == "unseen" else "seen"
     out = Path(args.out) if args.out else eval_dir(params, policy, where)
+    from mowm.eval.shards import parse_shard
+
+    shard = parse_shard(args.shard) if args.shard else None
     summary = evaluate_seeds(params, policy, out, split=args.split,
-                             progress=not args.no_progress)
+                             progress=not args.no_progress, shard=shard)
+    if summary is None:
+        print(f"shard {args.shard} of {policy} ({args.split}) done in {out}/**/shards/; "
+              "the same command without --shard merges the shards")
+        return 0
     for row in summary["seeds"]:
         print(f"seed {row['seed']}: {row['num_sequences']} chains, avg_len {row['avg_len']:.2f}")
     print(f"{summary['num_sequences']} chains of {policy} on scene {summary['scene']} "
@@ -175,5 +193,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="output folder (default: results/eval/mowm_<variant>_<eval.scene>, "
                         "--split seen: results/eval/mowm_<variant>_seen; results/<profile>/eval/"
                         "... for other profiles)")
+    p.add_argument("--shard", default=None, metavar="K/N",
+                   help="run only shard K of N (0-based) of all the seeds' blocks; the same "
+                        "command without --shard merges the shards (mowm.eval.shards)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -48,7 +48,6 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     """Train the policy of ``variant``; returns a summary (``out``, ``metrics``, ...)."""
     from mowm.data.clips import clips_layout
     from mowm.encoders.text import load_text_embeddings
-    from mowm.io import atomic_dir
     from mowm.paths import ckpt_dir, clips_split, features_dir, model_dir, text_file
     from mowm.policy import Policy, save_policy
     from mowm.policy.data import PolicyClips, collate_batch
@@ -58,8 +57,9 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     from mowm.policy.normalize import clip_statistics, clip_targets
     from mowm.tracking import record_model
     from mowm.train import seed_everything
+    from mowm.train.distributed import launch_rank
     from mowm.train.precision import stage_precision
-    from mowm.train.stage import LastEval, final_metrics, finish_model_dir, fit_stage
+    from mowm.train.stage import LastEval, final_metrics, finish_model_dir, fit_stage, stage_dir
 
     check_variants([variant], params.policy)
     if variant not in params.policy.variants:
@@ -118,8 +118,8 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     logged = {"policy": dataclasses.asdict(cfg), "variant": variant, "world_models": hashes,
               "model": {"parameters": n_params, "needs": list(model.needs()),
                         "train_clips": len(train), "val_clips": len(val)}}
-    stage = f"{STAGE}_{variant}"
-    with atomic_dir(final, overwrite=True) as tmp:
+    stage, main = f"{STAGE}_{variant}", launch_rank() == 0
+    with stage_dir(final) as tmp:  # rank 0 writes it; torchrun's other ranks train in step
         result = fit_stage(params, cfg, model, train, loss_fn, tmp, stage=stage,
                            ckpt=ckpt_dir(STAGE, params) / variant, eval_fn=ev,
                            eval_every=cfg.eval_every, logged=logged, collate_fn=collate_batch,
@@ -129,12 +129,13 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
         extra = {"world_models": hashes, "profile": params.base.profile}
         if phrases is not None:  # what a rollout maps an instruction to a task condition with
             extra["task_phrases"] = phrases
-        save_policy(model, tmp, extra, weights=False)
-        finish_model_dir(tmp, final, metrics, point_state=False)
-    if track:
+        if main:
+            save_policy(model, tmp, extra, weights=False)
+            finish_model_dir(tmp, final, metrics, point_state=False)
+    if track and main:
         record_model(result.run_id, stage, params.tracking, final, (final / METRICS_FILE,))
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
-            "seconds": time.perf_counter() - t0}
+            "seconds": time.perf_counter() - t0, "rank": launch_rank()}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -149,6 +150,8 @@ def run(args: argparse.Namespace, params: Params) -> int:
     """CLI entry; 0 on success. Trains on ``policy.threads`` torch threads (if set: the CLI
     pins them, :func:`mowm.cli.command_threads`)."""
     s = train_policy(params, args.variant, progress=not args.no_progress)
+    if s.get("rank"):  # torchrun's other ranks trained in step; rank 0 reports
+        return 0
     m = s["metrics"]
     print(f"train-policy {args.variant}: {m['step']} steps, {s['parameters'] / 1e6:.2f}M "
           f"params, {s['seconds']:.0f} s; val action_mse {m['action_mse']:.4f} (first "

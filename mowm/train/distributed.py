@@ -48,6 +48,17 @@ def setup_distributed() -> DistInfo:
                     device=device, initialized_here=here)
 
 
+def launch_rank() -> int:
+    """This process's rank as ``torchrun`` set it (``RANK``; 0 without torchrun), readable
+    before the process group exists: in a training stage rank 0 alone writes the output."""
+    return int(os.environ.get("RANK", "0"))
+
+
+def same_on_every_rank(digest: str, info: DistInfo) -> bool:
+    """Whether every rank holds the same ``digest`` (True on one process)."""
+    return len(set(gather_objects(digest, info))) == 1
+
+
 def teardown_distributed(info: DistInfo) -> None:
     """Destroy the process group if :func:`setup_distributed` created it."""
     if info.initialized_here and dist.is_initialized():
@@ -69,4 +80,5 @@ def gather_objects(obj: Any, info: DistInfo) -> list[Any]:
     return out
 
 
-__all__ = ["DistInfo", "barrier", "gather_objects", "setup_distributed", "teardown_distributed"]
+__all__ = ["DistInfo", "barrier", "gather_objects", "launch_rank", "same_on_every_rank",
+           "setup_distributed", "teardown_distributed"]

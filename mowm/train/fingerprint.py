@@ -45,6 +45,14 @@ def _digest(obj: Any, h: Any) -> None:
         h.update(repr(obj).encode())
 
 
+def weights_digest(model: nn.Module) -> str:
+    """sha256 of the model's state dict (names, dtypes, shapes, values): the same on every rank
+    of a DDP job that stayed in step."""
+    h = hashlib.sha256()
+    _digest(model.state_dict(), h)
+    return h.hexdigest()
+
+
 def _strip_free(obj: Any) -> Any:
     """``obj`` without the :data:`TrainConfig.RESUME_FREE` keys of its mappings."""
     if isinstance(obj, Mapping):
@@ -86,4 +94,4 @@ def supersede(ckpt: Checkpoint, fingerprint: str) -> Path:
     return dst
 
 
-__all__ = ["jsonable_config", "run_fingerprint", "supersede"]
+__all__ = ["jsonable_config", "run_fingerprint", "supersede", "weights_digest"]

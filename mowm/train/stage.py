@@ -16,13 +16,19 @@ A training stage (``train_latent_wm``, ``train_latent_decoder``, ``train_pixel_w
    :func:`finish_model_dir` (``trainer_state.json`` pointed at the final directory,
    ``metrics.json``), and after the rename :func:`mowm.tracking.record_model`.
 
+Under ``torchrun`` every rank runs the stage and trains in step (DDP); rank 0 alone writes the
+model directory, its metrics and its MLflow run (:func:`stage_dir`; the other ranks train into a
+throwaway directory), and the trainer checks at the end that every rank holds the same weights.
+
 Only the stage-specific parts live in the stage modules.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping
+import tempfile
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +37,7 @@ from torch import nn
 from mowm.config import Params
 from mowm.io import write_json_atomic
 from mowm.train.checkpoint import MODEL_FILE, TRAINER_FILE
+from mowm.train.distributed import launch_rank
 from mowm.train.trainer import LossFn, TrainConfig, Trainer, TrainResult
 
 METRICS_FILE = "metrics.json"
@@ -61,6 +68,21 @@ class LastEval:
         return self.metrics
 
 
+@contextmanager
+def stage_dir(final: Path) -> Iterator[Path]:
+    """The temp dir a stage writes ``final`` in: on rank 0 :func:`mowm.io.atomic_dir` (renamed
+    into place on success, removed on an error); on the other ranks of a ``torchrun`` job, which
+    train in step but write nothing, a throwaway directory."""
+    from mowm.io import atomic_dir
+
+    if launch_rank() == 0:
+        with atomic_dir(final, overwrite=True) as tmp:
+            yield tmp
+        return
+    with tempfile.TemporaryDirectory(prefix=f"mowm-rank{launch_rank()}-") as tmp:
+        yield Path(tmp)
+
+
 def fit_stage(params: Params, section: Any, model: nn.Module, data: Any, loss_fn: LossFn,
               out_dir: Path, *, stage: str, ckpt: Path | None = None,
               eval_fn: LastEval | Callable[[nn.Module, int], dict[str, float]] | None = None,
@@ -79,7 +101,7 @@ def fit_stage(params: Params, section: Any, model: nn.Module, data: Any, loss_fn
                      eval_fn=eval_fn, eval_every=eval_every, params=logged,
                      tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
                      track=track, progress=progress, **trainer_kw).fit()
-    if isinstance(eval_fn, LastEval):
+    if isinstance(eval_fn, LastEval) and launch_rank() == 0:  # the trainer evaluates on rank 0
         eval_fn.ensure(model, result.step, config.precision)
     return result
 
@@ -110,23 +132,24 @@ def fit_model_dir(params: Params, section: Any, model: Any, data: Any, loss_fn: 
     :func:`mowm.io.atomic_dir`, the model config with ``extra``, :func:`finish_model_dir`;
     after the rename the tracked model (with its metrics and config files). Returns the
     trainer's result and the ``metrics.json`` written."""
-    from mowm.io import atomic_dir
     from mowm.saved_model import CONFIG_FILE
     from mowm.tracking import record_model
 
     ev = LastEval(evaluate)
-    with atomic_dir(final, overwrite=True) as tmp:
+    main = launch_rank() == 0
+    with stage_dir(final) as tmp:
         result = fit_stage(params, section, model, data, loss_fn, tmp, stage=stage, eval_fn=ev,
                            eval_every=section.eval_every, logged=logged, track=track,
                            progress=progress, **trainer_kw)
         metrics = final_metrics(ev.metrics, result)
-        model.save_config(tmp, extra)
-        finish_model_dir(tmp, final, metrics)
-    if track:
+        if main:
+            model.save_config(tmp, extra)
+            finish_model_dir(tmp, final, metrics)
+    if track and main:
         record_model(result.run_id, stage, params.tracking, final,
                      (final / METRICS_FILE, final / CONFIG_FILE))
     return result, metrics
 
 
 __all__ = ["METRICS_FILE", "LastEval", "final_metrics", "finish_model_dir", "fit_model_dir",
-           "fit_stage"]
+           "fit_stage", "stage_dir"]

@@ -69,11 +69,12 @@ from mowm.train.distributed import (
     DistInfo,
     barrier,
     gather_objects,
+    same_on_every_rank,
     setup_distributed,
     teardown_distributed,
 )
 from mowm.train.ema import WeightAverage
-from mowm.train.fingerprint import jsonable_config, run_fingerprint, supersede
+from mowm.train.fingerprint import jsonable_config, run_fingerprint, supersede, weights_digest
 from mowm.train.optim import TrainConfig, apply_schedule, build_optimizer
 from mowm.train.precision import precision
 
@@ -371,6 +372,9 @@ class Trainer:
         model_path = self.out_dir / MODEL_FILE
         if self._ema is not None:
             self._ema.copy_to_model()  # the averaged weights are the result
+        if info.world_size > 1 and not same_on_every_rank(weights_digest(model), info):
+            raise RuntimeError(f"{self.stage}: the {info.world_size} ranks hold different "
+                               f"weights at step {step}: DDP fell out of step")
         if info.is_main:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             save_model_atomic(model, model_path)

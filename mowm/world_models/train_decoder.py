@@ -86,11 +86,11 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
     import torch
 
     from mowm.encoders.text import load_text_embeddings
-    from mowm.io import atomic_dir
     from mowm.paths import clips_split, model_dir, text_file, tokens_split
     from mowm.tracking import record_model
     from mowm.train import seed_everything
-    from mowm.train.stage import finish_model_dir, fit_stage
+    from mowm.train.distributed import launch_rank
+    from mowm.train.stage import finish_model_dir, fit_stage, stage_dir
     from mowm.world_models.latent import load_latent_wm
     from mowm.world_models.latent_data import (
         LatentClips,
@@ -133,10 +133,12 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
     logged = {"latent_decoder": dataclasses.asdict(cfg), "tokens.grid": train.cache.grid,
               "model": {**decoder.config_dict(), "train_frames": len(train),
                         "parameters": sum(p.numel() for p in decoder.parameters())}}
-    with atomic_dir(final, overwrite=True) as tmp:
+    with stage_dir(final) as tmp:
         result = fit_stage(params, cfg, decoder, train, loss_fn, tmp, stage=STAGE,
                            eval_fn=eval_fn, eval_every=cfg.checkpoint_every, logged=logged,
                            track=track, progress=progress)
+        if launch_rank() != 0:  # torchrun's other ranks trained in step; rank 0 writes
+            return {"out": final, "run_id": result.run_id, "rank": launch_rank()}
         decoder.eval()
         # decoded predictions of F on the unseen scene, against decoded copies of s_0
         clips = LatentClips(clips_split(params, "validation"), tokens_split(params, "validation"),
@@ -184,6 +186,8 @@ def run(args: argparse.Namespace, params: Params) -> int:
 
     s = train_latent_decoder(params, encoder_hash=encoder_hash(encoder_dir(params)),
                              progress=not args.no_progress)
+    if s.get("rank"):  # torchrun's other ranks trained in step; rank 0 reports
+        return 0
     m = s["metrics"]
     print(f"train-latent-decoder: {m['step']} steps on {s['train_frames']} frames in "
           f"{s['seconds']:.0f} s; val mse {m['val_mse']:.4f}; decoded F predictions mse "

@@ -1,9 +1,12 @@
 """A tiny training job for the trainer tests (run as a script, also under torchrun).
 
-``python mlp_job.py OUT --steps N [--ckpt-every K] [--sleep S] [--track URI] [--precision P]``:
+``python mlp_job.py OUT --steps N [--ckpt-every K] [--sleep S] [--track URI] [--precision P]
+[--diverge]``:
 an MLP with
 dropout on a fixed random regression set; the loss draws torch, numpy and python random numbers,
-so an exact resume needs every RNG state and the data order restored.
+so an exact resume needs every RNG state and the data order restored. ``--diverge`` nudges
+rank 1's weights outside the optimiser (DDP syncs gradients, not weights), as a rank that fell
+out of step would.
 """
 
 from __future__ import annotations
@@ -45,11 +48,15 @@ def make_model() -> nn.Module:
     return nn.Sequential(nn.Linear(6, 32), nn.ReLU(), nn.Dropout(0.2), nn.Linear(32, 1))
 
 
-def make_loss(sleep: float = 0.0):
-    """Noisy MSE drawing from torch, numpy and python RNGs; sleeps ``sleep`` s per step."""
+def make_loss(sleep: float = 0.0, diverge: bool = False):
+    """Noisy MSE drawing from torch, numpy and python RNGs; sleeps ``sleep`` s per step;
+    ``diverge``: rank 1 nudges its weights every step."""
 
     def loss_fn(model: nn.Module, batch: tuple[torch.Tensor, torch.Tensor]):
         x, y = batch
+        if diverge and os.environ.get("RANK") == "1":
+            with torch.no_grad():
+                next(model.parameters()).add_(1e-3)
         noise = torch.randn_like(x) * 0.1 + float(np.random.rand()) * 0.01 + random.random() * 0.01
         loss = ((model(x + noise) - y) ** 2).mean()
         if sleep:
@@ -74,11 +81,12 @@ def main() -> None:
     p.add_argument("--sleep", type=float, default=0.0)
     p.add_argument("--track", default=None)
     p.add_argument("--precision", default="fp32")
+    p.add_argument("--diverge", action="store_true")
     args = p.parse_args()
     torch.set_num_threads(1)
     seed_everything(0)
     model = make_model()
-    trainer = Trainer(model, Regression(), make_loss(args.sleep),
+    trainer = Trainer(model, Regression(), make_loss(args.sleep, args.diverge),
                       config(args.steps, args.ckpt_every, args.precision), args.out,
                       stage="test_mlp",
                       track=args.track is not None, tracking_uri=args.track, progress=False)

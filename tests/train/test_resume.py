@@ -1,5 +1,6 @@
 """A training run killed with SIGKILL after its first checkpoint resumes to bit-identical
-weights; torchrun DDP on CPU (gloo) keeps the ranks in sync and resumes too."""
+weights; torchrun DDP on CPU (gloo) keeps the ranks in sync and resumes too, and a rank that
+fell out of step fails the job."""
 
 from __future__ import annotations
 
@@ -79,3 +80,17 @@ def test_torchrun_ddp_gloo(tmp_path: Path) -> None:
     assert state["step"] == STEPS and state["resumed_from_step"] == STEPS
     ckpt = json.loads((list_checkpoints(out / "checkpoints")[-1] / TRAINER_FILE).read_text())
     assert ckpt["world_size"] == 2 and len(ckpt["rng"]) == 2
+
+
+def test_ranks_out_of_step_fail_the_job(tmp_path: Path) -> None:
+    """The trainer compares every rank's weights at the end: a job whose rank 1 drifted (its
+    weights nudged outside the optimiser) fails, and writes no model."""
+    out = tmp_path / "ddp"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node",
+           "2", *job(out, "--diverge")[1:]]
+    proc = subprocess.run(cmd, env=env(), timeout=TIMEOUT, capture_output=True, text=True)
+    if proc.returncode != 0 and "gloo" in proc.stderr.lower() and "connect" in proc.stderr:
+        pytest.skip(f"gloo cannot connect here: {proc.stderr[-300:]}")
+    assert proc.returncode != 0
+    assert "hold different weights" in proc.stderr, proc.stderr[-3000:]
+    assert not (out / MODEL_FILE).exists()
