@@ -41,3 +41,22 @@ def test_trainings_come_first_in_variant_order_and_evaluations_take_their_thread
     assert min(trainings.values()) > max(int(j["priority"]) for j in evaluations)
     for j in evaluations:  # what the command pins is what is scheduled: 1 of the 2 cores
         assert int(j["threads"]) == command_threads(EVALUATIONS[j["rule"]], params) == 1, j
+
+
+TRAININGS = ("pretrain-encoder", "train-latent-wm", "train-latent-decoder", "train-pixel-wm",
+             "train-policy")
+
+
+def test_training_rules_launch_torchrun_when_their_resources_ask_for_gpus() -> None:
+    """A training job whose ``gpu`` resource is above 1 runs its stage under torchrun on that
+    many processes; at 0 or 1 (the default) plain ``mowm``."""
+    proc = run_snakemake(["-n", "-p", "--forceall", "--cores", "2", "all", "--set-resources",
+                          "train_policy:gpu=4", "train_latent_wm:gpu=1"], cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout
+    commands = [line.strip().removeprefix("Shell command: ") for line in proc.stdout.splitlines()
+                if any(f" {t} " in line for t in TRAININGS)]
+    policy = [c for c in commands if " train-policy " in c]
+    others = [c for c in commands if " train-policy " not in c]
+    assert policy and all(c.startswith("torchrun --standalone --nproc_per_node 4 -m mowm.cli "
+                                       "train-policy ") for c in policy), policy
+    assert len(others) == 4 and all(c.startswith("mowm ") for c in others), others

@@ -36,6 +36,28 @@ class ParamsArgs:
 
 
 PARAMS = ParamsArgs(PARAMS_FILES)  # params.yaml, then every overlay (the Snakefile's list)
+
+
+class Launcher:
+    """A training rule's command prefix (``{params.mowm}``): ``mowm``, or ``torchrun
+    --standalone --nproc_per_node N -m mowm.cli`` when the job's resources ask for N > 1 GPUs
+    (``gpu``, the SLURM executor's resource; e.g. ``--set-resources train_policy:gpu=4``).
+    Every training stage runs under torchrun as it is (rank 0 writes; batch_size is per
+    process). Not a str, so no params rerun trigger: the GPU count of a finished job is a
+    resource, not a value (README, "Real CALVIN")."""
+
+    def __init__(self, gpus):
+        n = int(gpus or 0)
+        self.text = (f"torchrun --standalone --nproc_per_node {n} -m mowm.cli" if n > 1
+                     else "mowm")
+
+    def __str__(self):
+        return self.text
+
+
+def launcher(wildcards, resources):
+    """:class:`Launcher` of a job from its resources."""
+    return Launcher(getattr(resources, "gpu", 0))
 STAGE_PARAMS = _stage_params("dvc.yaml")
 AGILEX_STAGE_PARAMS = _stage_params("workflow/agilex/dvc.yaml")  # the AgileX-only stages
 

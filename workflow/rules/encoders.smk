@@ -43,6 +43,7 @@ if not config["encoder"]["pretrained"]:
         params:
             params=PARAMS,
             values=param_values("pretrain_encoder"),
+            mowm=launcher,
         log:
             f"logs/pretrain_encoder/{PROFILE}.log",
         benchmark:
@@ -51,7 +52,7 @@ if not config["encoder"]["pretrained"]:
             "../envs/mowm.yaml"
         threads: THREADS
         shell:
-            "mowm pretrain-encoder --no-progress {params.params} > {log} 2>&1"
+            "{params.mowm} pretrain-encoder --no-progress {params.params} > {log} 2>&1"
 
 
 rule cache_tokens:

@@ -48,6 +48,7 @@ rule train_policy:
     params:
         params=PARAMS,
         values=param_values("train_policy"),
+        mowm=launcher,
     log:
         f"logs/train_policy/{PROFILE}_{{variant}}.log",
     benchmark:
@@ -59,7 +60,7 @@ rule train_policy:
     # `state`, the shortest, last): the evaluations of finished variants fill the cores
     priority: lambda wc: 1 + VARIANTS[::-1].index(wc.variant)
     shell:
-        "mowm train-policy --variant {wildcards.variant} --no-progress {params.params}"
+        "{params.mowm} train-policy --variant {wildcards.variant} --no-progress {params.params}"
         " > {log} 2>&1"
 
 

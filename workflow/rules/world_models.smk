@@ -19,6 +19,7 @@ rule train_latent_wm:
     params:
         params=PARAMS,
         values=param_values("train_latent_wm"),
+        mowm=launcher,
     log:
         f"logs/train_latent_wm/{PROFILE}.log",
     benchmark:
@@ -27,7 +28,7 @@ rule train_latent_wm:
         "../envs/mowm.yaml"
     threads: THREADS
     shell:
-        "mowm train-latent-wm --no-progress {params.params} > {log} 2>&1"
+        "{params.mowm} train-latent-wm --no-progress {params.params} > {log} 2>&1"
 
 
 rule train_latent_decoder:
@@ -44,6 +45,7 @@ rule train_latent_decoder:
     params:
         params=PARAMS,
         values=param_values("train_latent_decoder"),
+        mowm=launcher,
     log:
         f"logs/train_latent_decoder/{PROFILE}.log",
     benchmark:
@@ -52,7 +54,7 @@ rule train_latent_decoder:
         "../envs/mowm.yaml"
     threads: THREADS
     shell:
-        "mowm train-latent-decoder --no-progress {params.params} > {log} 2>&1"
+        "{params.mowm} train-latent-decoder --no-progress {params.params} > {log} 2>&1"
 
 
 # The pixel world model G (eq. 1; SVD's UNet with text cross-attention) and its inspection.
@@ -71,6 +73,7 @@ rule train_pixel_wm:
     params:
         params=PARAMS,
         values=param_values("train_pixel_wm"),
+        mowm=launcher,
     log:
         f"logs/train_pixel_wm/{PROFILE}.log",
     benchmark:
@@ -79,7 +82,7 @@ rule train_pixel_wm:
         "../envs/mowm.yaml"
     threads: THREADS
     shell:
-        "mowm train-pixel-wm --no-progress {params.params} > {log} 2>&1"
+        "{params.mowm} train-pixel-wm --no-progress {params.params} > {log} 2>&1"
 
 
 rule visualize_pixel_wm:

@@ -15,9 +15,12 @@ default-resources:
   runtime: 120                # minutes
   mem_mb: 16000
   cpus_per_task: 2
-# set-resources:              # per-rule overrides, e.g. GPU training rules later
-#   train_pixel_wm:
+# set-resources:              # per-rule overrides: the GPU training rules
+#   train_policy:
 #     slurm_partition: "gpu"
-#     gres: "gpu:1"
+#     gpu: 4                  # above 1: the rule runs its stage under torchrun on 4 processes
 #     runtime: 1440
 #     mem_mb: 64000
+#   train_pixel_wm:
+#     slurm_partition: "gpu"
+#     gpu: 1
