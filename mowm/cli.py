@@ -8,7 +8,9 @@ command runs with ``base.threads`` torch threads, or its section's own (:func:`c
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
 from collections.abc import Callable
 
@@ -111,8 +113,15 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.command not in UNPINNED:
         pin_threads(command_threads(args.command, params))
+    quiet: contextlib.AbstractContextManager[object] = contextlib.nullcontext()
+    if "RANK" in os.environ:  # under torchrun rank 0 reports; the others' stdout is its copy
+        from mowm.train.distributed import launch_rank
+
+        if launch_rank() != 0:
+            quiet = contextlib.redirect_stdout(open(os.devnull, "w"))  # noqa: SIM115
     try:
-        return int(args.func(args, params) or 0)
+        with quiet:
+            return int(args.func(args, params) or 0)
     except (ValueError, FileNotFoundError, KeyError) as e:
         print(f"mowm: error: {e}", file=sys.stderr)
         return 1

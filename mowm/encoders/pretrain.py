@@ -52,8 +52,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace, params: Params) -> int:
     """CLI entry: pre-train, probe, print the summary; 0 on success."""
     summary = pretrain_encoder(params, progress=not args.no_progress)
-    if summary.get("rank"):  # torchrun's other ranks trained in step; rank 0 reports
-        return 0
     probe = summary["probe"]
     pre, rnd, many = probe["pretrained"]["r2"], probe["random"]["r2"], probe["random_seeds"]
     print(f"pretrain-encoder: {summary['steps']} steps, final loss {summary['loss']:.4f}; "
@@ -213,13 +211,10 @@ def pretrain_encoder(params: Params, *, progress: bool = True,
                            eval_fn=make_eval_fn(val_frames, sec.batch_size, seed),
                            eval_every=sec.checkpoint_every, logged=logged, track=track,
                            progress=progress)
-        if launch_rank() != 0:  # torchrun's other ranks trained in step; rank 0 writes
-            return {"steps": result.step, "loss": result.loss, "model_dir": str(final),
-                    "run_id": result.run_id, "rank": launch_rank()}
         model.save_encoder(tmp / ENCODER_DIR)
         summary = run_probe(params, tmp / ENCODER_DIR, train)
         write_json_atomic(tmp / PROBE_FILE, summary)
-    if track:
+    if track and launch_rank() == 0:  # torchrun's other ranks: into a throwaway folder
         pre, many = summary["pretrained"]["r2"], summary["random_seeds"]
         record_model(result.run_id, STAGE, params.tracking, final / ENCODER_DIR,
                      (final / PROBE_FILE,), {"probe/r2_pretrained": pre,

@@ -31,7 +31,7 @@ from mowm.eval.chains import SEQUENCES_DIR, get_chains
 from mowm.eval.lockstep import blocks
 from mowm.eval.policy import POLICIES, factory_identity, load_policies
 from mowm.eval.results import ResultsLog, atomic_write_json, summarize, summary_lines
-from mowm.eval.shards import merge_shards, parse_shard, shard_dir
+from mowm.eval.shards import add_shard_arg, merge_shards, parse_shard, shard_dir
 from mowm.eval.worker import ChainRunner, WorkerSpec, init_worker, run_block, worker_threads
 from mowm.paths import eval_dir
 from mowm.provenance import machine, sources_digest
@@ -212,8 +212,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None,
                    help="output folder (default: results/eval/<policy>_<scene>; "
                         "results/<profile>/eval/... for other profiles)")
-    p.add_argument("--shard", default=None, metavar="K/N",
-                   help="run only shard K of N (0-based) into <out>/shards/K-of-N; the same "
-                        "command without --shard merges the shards (mowm.eval.shards)")
+    add_shard_arg(p, "the blocks of chains, into <out>/shards/K-of-N")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

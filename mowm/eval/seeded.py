@@ -182,6 +182,7 @@ def run(args: argparse.Namespace, params: Params) -> int:
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``mowm rollout-policy``."""
     from mowm.cli import add_params_arg
+    from mowm.eval.shards import add_shard_arg
 
     p = subparsers.add_parser("rollout-policy", help="a policy variant's rollouts over seeds",
                               description=__doc__.splitlines()[0])
@@ -193,8 +194,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="output folder (default: results/eval/mowm_<variant>_<eval.scene>, "
                         "--split seen: results/eval/mowm_<variant>_seen; results/<profile>/eval/"
                         "... for other profiles)")
-    p.add_argument("--shard", default=None, metavar="K/N",
-                   help="run only shard K of N (0-based) of all the seeds' blocks; the same "
-                        "command without --shard merges the shards (mowm.eval.shards)")
+    add_shard_arg(p, "all the seeds' and scenes' blocks of chains")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -14,6 +14,7 @@ never on the process that ran it, so the merged chains equal the one-process run
 
 from __future__ import annotations
 
+import argparse
 import re
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -32,6 +33,13 @@ def parse_shard(text: str) -> tuple[int, int]:
     if m is None or not int(m[1]) < int(m[2]):
         raise ValueError(f"--shard {text!r}: expected K/N with 0 <= K < N (e.g. 0/4)")
     return int(m[1]), int(m[2])
+
+
+def add_shard_arg(p: argparse.ArgumentParser, what: str) -> None:
+    """The ``--shard K/N`` option of an evaluation command; ``what``: the blocks it splits."""
+    p.add_argument("--shard", default=None, metavar="K/N",
+                   help=f"run only shard K of N (0-based) of {what}; the same command without "
+                        "--shard merges the shards (mowm.eval.shards)")
 
 
 def shard_dir(out: str | Path, shard: tuple[int, int]) -> Path:
@@ -77,4 +85,4 @@ def merge_shards(log: ResultsLog, out: str | Path) -> int:
     return added
 
 
-__all__ = ["SHARDS_DIR", "merge_shards", "parse_shard", "shard_dir", "take_shard"]
+__all__ = ["SHARDS_DIR", "add_shard_arg", "merge_shards", "parse_shard", "shard_dir", "take_shard"]

@@ -135,7 +135,7 @@ def train_policy(params: Params, variant: str, *, progress: bool = True,
     if track and main:
         record_model(result.run_id, stage, params.tracking, final, (final / METRICS_FILE,))
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
-            "seconds": time.perf_counter() - t0, "rank": launch_rank()}
+            "seconds": time.perf_counter() - t0}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -150,8 +150,6 @@ def run(args: argparse.Namespace, params: Params) -> int:
     """CLI entry; 0 on success. Trains on ``policy.threads`` torch threads (if set: the CLI
     pins them, :func:`mowm.cli.command_threads`)."""
     s = train_policy(params, args.variant, progress=not args.no_progress)
-    if s.get("rank"):  # torchrun's other ranks trained in step; rank 0 reports
-        return 0
     m = s["metrics"]
     print(f"train-policy {args.variant}: {m['step']} steps, {s['parameters'] / 1e6:.2f}M "
           f"params, {s['seconds']:.0f} s; val action_mse {m['action_mse']:.4f} (first "

@@ -17,8 +17,9 @@ A training stage (``train_latent_wm``, ``train_latent_decoder``, ``train_pixel_w
    ``metrics.json``), and after the rename :func:`mowm.tracking.record_model`.
 
 Under ``torchrun`` every rank runs the stage and trains in step (DDP); rank 0 alone writes the
-model directory, its metrics and its MLflow run (:func:`stage_dir`; the other ranks train into a
-throwaway directory), and the trainer checks at the end that every rank holds the same weights.
+model directory, its metrics and its MLflow run (:func:`stage_dir`; the other ranks train and
+evaluate into a throwaway directory, and ``mowm`` silences their stdout), and the trainer
+checks at the end that every rank holds the same weights.
 
 Only the stage-specific parts live in the stage modules.
 """
@@ -101,7 +102,7 @@ def fit_stage(params: Params, section: Any, model: nn.Module, data: Any, loss_fn
                      eval_fn=eval_fn, eval_every=eval_every, params=logged,
                      tracking_uri=params.tracking.uri, experiment=params.tracking.experiment,
                      track=track, progress=progress, **trainer_kw).fit()
-    if isinstance(eval_fn, LastEval) and launch_rank() == 0:  # the trainer evaluates on rank 0
+    if isinstance(eval_fn, LastEval):  # also on torchrun's other ranks: each one reports
         eval_fn.ensure(model, result.step, config.precision)
     return result
 

@@ -137,8 +137,6 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
         result = fit_stage(params, cfg, decoder, train, loss_fn, tmp, stage=STAGE,
                            eval_fn=eval_fn, eval_every=cfg.checkpoint_every, logged=logged,
                            track=track, progress=progress)
-        if launch_rank() != 0:  # torchrun's other ranks trained in step; rank 0 writes
-            return {"out": final, "run_id": result.run_id, "rank": launch_rank()}
         decoder.eval()
         # decoded predictions of F on the unseen scene, against decoded copies of s_0
         clips = LatentClips(clips_split(params, "validation"), tokens_split(params, "validation"),
@@ -159,10 +157,12 @@ def train_latent_decoder(params: Params, *, encoder_hash: str | None, progress: 
                             [f"scene D clip {i}: {clips.instructions[i]}" for i in range(n)],
                             scale=max(1, min(4, 128 // size)))
         strip.save(tmp / STRIP_FILE)
-        decoder.save_config(tmp, {"encoder_hash": train.cache.encoder_hash,
-                                  "latent_wm": str(wm_dir), "stage": STAGE})
-        finish_model_dir(tmp, final, metrics)
-    if track:
+        main = launch_rank() == 0  # torchrun's other ranks: into a throwaway folder
+        if main:
+            decoder.save_config(tmp, {"encoder_hash": train.cache.encoder_hash,
+                                      "latent_wm": str(wm_dir), "stage": STAGE})
+            finish_model_dir(tmp, final, metrics)
+    if track and main:
         record_model(result.run_id, STAGE, params.tracking, final,
                      (final / STRIP_FILE, final / METRICS_FILE),
                      {f"final/{k}": v for k, v in metrics.items() if k.endswith("mse")},
@@ -186,8 +186,6 @@ def run(args: argparse.Namespace, params: Params) -> int:
 
     s = train_latent_decoder(params, encoder_hash=encoder_hash(encoder_dir(params)),
                              progress=not args.no_progress)
-    if s.get("rank"):  # torchrun's other ranks trained in step; rank 0 reports
-        return 0
     m = s["metrics"]
     print(f"train-latent-decoder: {m['step']} steps on {s['train_frames']} frames in "
           f"{s['seconds']:.0f} s; val mse {m['val_mse']:.4f}; decoded F predictions mse "

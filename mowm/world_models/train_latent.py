@@ -88,7 +88,6 @@ def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool 
     from mowm.encoders.text import load_text_embeddings
     from mowm.paths import clips_split, model_dir, text_file, tokens_split
     from mowm.train import seed_everything
-    from mowm.train.distributed import launch_rank
     from mowm.train.stage import fit_model_dir
     from mowm.world_models.latent import LatentWorldModel
     from mowm.world_models.latent_data import LatentClips, token_stats
@@ -124,7 +123,7 @@ def train_latent_wm(params: Params, *, encoder_hash: str | None, progress: bool 
                                     logged=logged, track=track, progress=progress)
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
             "train_clips": len(train), "val_clips": len(val),
-            "seconds": time.perf_counter() - t0, "rank": launch_rank()}
+            "seconds": time.perf_counter() - t0}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -141,8 +140,6 @@ def run(args: argparse.Namespace, params: Params) -> int:
 
     s = train_latent_wm(params, encoder_hash=encoder_hash(encoder_dir(params)),
                         progress=not args.no_progress)
-    if s.get("rank"):  # torchrun's other ranks trained in step; rank 0 reports
-        return 0
     m = s["metrics"]
     print(f"train-latent-wm: {m['step']} steps, {s['parameters'] / 1e6:.2f}M params, "
           f"{s['train_clips']} train / {s['val_clips']} val clips in {s['seconds']:.0f} s; "

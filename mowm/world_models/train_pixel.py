@@ -96,7 +96,6 @@ def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
     from mowm.encoders.text import load_text_embeddings
     from mowm.paths import clips_split, model_dir, text_file
     from mowm.train import seed_everything
-    from mowm.train.distributed import launch_rank
     from mowm.train.stage import fit_model_dir
     from mowm.world_models.pixel import PixelWorldModel
     from mowm.world_models.pixel_data import PixelClips
@@ -127,7 +126,7 @@ def train_pixel_wm(params: Params, *, progress: bool = True, track: bool = True
                                     progress=progress)
     return {"out": final, "metrics": metrics, "run_id": result.run_id, "parameters": n_params,
             "train_clips": len(train), "val_clips": len(val), "c_low": model.c_low,
-            "seconds": time.perf_counter() - t0, "rank": launch_rank()}
+            "seconds": time.perf_counter() - t0}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -140,8 +139,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace, params: Params) -> int:
     """CLI entry; 0 on success."""
     s = train_pixel_wm(params, progress=not args.no_progress)
-    if s.get("rank"):  # torchrun's other ranks trained in step; rank 0 reports
-        return 0
     m = s["metrics"]
     print(f"train-pixel-wm: {m['step']} steps, {s['parameters'] / 1e6:.2f}M params, "
           f"{s['train_clips']} train / {s['val_clips']} val clips in {s['seconds']:.0f} s; "
