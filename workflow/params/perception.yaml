@@ -1,14 +1,14 @@
 # The frame front-end on every image variant, in its cheap form (mowm.policy.perception):
-# 16 spatial-softmax keypoints of a 16 / 16-wide CNN with maps at 16 x 16, the auxiliary
+# 16 spatial-softmax keypoints of a 16 / 16-wide CNN with maps at 32 x 32, the auxiliary
 # object loss, perceived object tokens, read once by the head. `state` has no camera and
-# trains without it. On the default profile (README command 1 with
-# `--configfile workflow/params/perception.yaml`) it lifts single-task success and costs the
-# image variants ~1.5-2x their training time (experiments/results/policy_recipe.md, session 24).
+# trains without it. On `none` it lifts single-task success by +0.101 over no front-end (two
+# seeds, 204 starts; session 26 in experiments/results/policy_recipe.md) and costs ~1.7x its
+# training time; `keypoint_strides: [2, 2]` (maps at 16 x 16) is cheaper (~1.5x) but loses
+# that gain (session 25).
 policy:
   perception:
     keypoints: 16
     keypoint_channels: [16, 16]
-    keypoint_strides: [2, 2]
     aux_objects: 1.0
     perceived_objects: true
     placement: once
