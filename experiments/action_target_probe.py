@@ -24,8 +24,6 @@ clips and on new episodes):
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -39,9 +37,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from state_probe import (  # noqa: E402 (the same data and regressors)
     MLP,
     Entity,
+    emit,
     entity_features,
+    fit_probe,
     flat_features,
     load,
+    probe_parser,
     standardise,
 )
 
@@ -119,19 +120,8 @@ def run(problem: str, rep: str, seed: int, tr: dict, ho: dict, steps: int) -> di
         xtr, xho = standardise(ftr, fho)
         rtr, rho = tr["robot"], ho["robot"]
         net = MLP(xtr.shape[1], tr["text"].shape[1], chunk * adim)
-    perm = torch.randperm(len(xtr))
-    own, fit = perm[:1000], perm[1000:]
-    opt = torch.optim.AdamW(net.parameters(), 1e-3, weight_decay=1e-4)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
     t0 = time.time()
-    for _ in range(steps):
-        b = fit[torch.randint(len(fit), (256,))]
-        loss = ((net(xtr[b], tr["text"][b], rtr[b]).view(-1, chunk, adim) - ytr[b]) ** 2).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
-    net.eval()
+    own = fit_probe(net, xtr, tr["text"], rtr, ytr, steps)
     row = {"problem": problem, "rep": rep, "seed": seed, "steps": steps,
            "train_s": round(time.time() - t0, 1)}
     with torch.no_grad():
@@ -146,27 +136,16 @@ def run(problem: str, rep: str, seed: int, tr: dict, ho: dict, steps: int) -> di
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--train", required=True)
-    ap.add_argument("--heldout", required=True)
+    ap = probe_parser(__doc__, ["flat"])
     ap.add_argument("--problems", nargs="+", default=["rel", "rel_lag", "pose"])
-    ap.add_argument("--reps", nargs="+", default=["flat"])
-    ap.add_argument("--seeds", nargs="+", type=int, default=[0])
-    ap.add_argument("--steps", type=int, default=4000)
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--out")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     tr, ho = prepare(a.train), prepare(a.heldout)
     for problem in a.problems:
         for rep in a.reps:
             for seed in a.seeds:
-                row = {**run(problem, rep, seed, tr, ho, a.steps), "train": a.train,
-                       "heldout": a.heldout}
-                print(json.dumps(row), flush=True)
-                if a.out:
-                    with open(a.out, "a") as f:
-                        f.write(json.dumps(row) + "\n")
+                emit({**run(problem, rep, seed, tr, ho, a.steps), "train": a.train,
+                      "heldout": a.heldout}, a.out)
 
 
 if __name__ == "__main__":

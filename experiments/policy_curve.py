@@ -30,14 +30,20 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("pretrain_encoder", "latent_wm", "latent_decoder", "pixel_wm")
 
 
-def prepare(run_dir: Path, d: Path, variant: str, steps: int, seed: int, extra: str) -> Path:
-    d.mkdir(parents=True, exist_ok=False)
+def link_upstream(run_dir: Path, d: Path) -> None:
+    """``d``: links to the run's data, its upstream models and the checkout's params.yaml, and a
+    ``models/`` folder of its own for the policies it trains."""
     (d / "data").symlink_to(run_dir / "data")
     (d / "models").mkdir()
     for m in MODELS:
         if (run_dir / "models" / m).exists():
             (d / "models" / m).symlink_to(run_dir / "models" / m)
     (d / "params.yaml").symlink_to(ROOT / "params.yaml")
+
+
+def prepare(run_dir: Path, d: Path, variant: str, steps: int, seed: int, extra: str) -> Path:
+    d.mkdir(parents=True, exist_ok=False)
+    link_upstream(run_dir, d)
     overlay = d / "overlay.yaml"
     warm = min(50, steps)
     overlay.write_text(f"base: {{seed: {seed}, threads: 1}}\n"

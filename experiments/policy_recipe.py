@@ -37,13 +37,13 @@ from typing import Any
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from policy_curve import link_upstream  # noqa: E402 (the same layout of a work folder)
 from policy_curve import mowm as run_stage  # noqa: E402 (the same runner and log)
 from recipe_arms import ARMS  # noqa: E402 (the arms, by name)
 
 from mowm.policy.perception import PerceptionSettings  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-MODELS = ("pretrain_encoder", "latent_wm", "latent_decoder", "pixel_wm")
 FIT_CLIPS = 256
 #: the `state` variant's own settings: an arm names them flat, the overlay puts them under
 #: policy.fusion.state,
@@ -85,12 +85,7 @@ def prepare(run_dir: Path, d: Path, arm: str, seed: int, seeds: int, chains: int
             task_starts: int, task_scenes: list[str] | None = None) -> None:
     d.mkdir(parents=True, exist_ok=True)
     if not (d / "data").exists():
-        (d / "data").symlink_to(run_dir / "data")
-        (d / "models").mkdir()
-        for m in MODELS:
-            if (run_dir / "models" / m).exists():
-                (d / "models" / m).symlink_to(run_dir / "models" / m)
-        (d / "params.yaml").symlink_to(ROOT / "params.yaml")
+        link_upstream(run_dir, d)
     policy = arm_policy(arm)
     steps = policy["steps"]
     policy.update(threads=1, eval_every=steps, checkpoint_every=steps)

@@ -158,20 +158,8 @@ def run(rep: str, seed: int, tr: dict, ho: dict, steps: int, executed: int) -> d
         rtr, rho = tr["robot"], ho["robot"]
         net = MLP(xtr.shape[1], tr["text"].shape[1], chunk * adim,
                   hidden=1024 if rep.endswith("_wide") else 512)
-    # a held-out cut of the training episodes' own clips (same layouts): 1,000 clips
-    perm = torch.randperm(len(xtr))
-    own, fit = perm[:1000], perm[1000:]
-    opt = torch.optim.AdamW(net.parameters(), 1e-3, weight_decay=1e-4)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
     t0 = time.time()
-    for _ in range(steps):
-        b = fit[torch.randint(len(fit), (256,))]
-        loss = ((net(xtr[b], tr["text"][b], rtr[b]).view(-1, chunk, adim) - tr["y"][b]) ** 2).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
-    net.eval()
+    own = fit_probe(net, xtr, tr["text"], rtr, tr["y"], steps)
     with torch.no_grad():
         po = net(xtr[own], tr["text"][own], rtr[own]).view(-1, chunk, adim)
         ph = net(xho, ho["text"], rho).view(-1, chunk, adim)
@@ -183,27 +171,58 @@ def run(rep: str, seed: int, tr: dict, ho: dict, steps: int, executed: int) -> d
             "heldout_grip": float(((ph[..., 6] > 0) == (ho["y"][..., 6] > 0)).float().mean())}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def fit_probe(net: nn.Module, x: torch.Tensor, text: torch.Tensor, robot: torch.Tensor,
+              y: torch.Tensor, steps: int) -> torch.Tensor:
+    """Fit ``net`` to ``y`` [N, chunk, dim] by MSE (AdamW 1e-3, cosine, batch 256) on all but a
+    held-out cut of 1,000 of the training episodes' own clips (same layouts); ``net`` is left in
+    eval mode. Returns that cut's indices."""
+    perm = torch.randperm(len(x))
+    own, fit = perm[:1000], perm[1000:]
+    opt = torch.optim.AdamW(net.parameters(), 1e-3, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
+    for _ in range(steps):
+        b = fit[torch.randint(len(fit), (256,))]
+        loss = ((net(x[b], text[b], robot[b]).view(y[b].shape) - y[b]) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+    net.eval()
+    return own
+
+
+def probe_parser(doc: str, reps: list[str]) -> argparse.ArgumentParser:
+    """The options a probe script shares: the two clip folders, representations, seeds, steps,
+    threads, the JSON-lines output."""
+    ap = argparse.ArgumentParser(description=doc.split("\n")[0])
     ap.add_argument("--train", required=True)
     ap.add_argument("--heldout", required=True)
-    ap.add_argument("--reps", nargs="+", default=["flat", "rel", "layout", "entity"])
+    ap.add_argument("--reps", nargs="+", default=reps)
     ap.add_argument("--seeds", nargs="+", type=int, default=[0])
     ap.add_argument("--steps", type=int, default=4000)
-    ap.add_argument("--executed", type=int, default=8)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out")
+    return ap
+
+
+def emit(row: dict, out: str | None) -> None:
+    """A result row on stdout and, with ``out``, appended to that JSON-lines file."""
+    print(json.dumps(row), flush=True)
+    if out:
+        with open(out, "a") as f:
+            f.write(json.dumps(row) + "\n")
+
+
+def main() -> None:
+    ap = probe_parser(__doc__, ["flat", "rel", "layout", "entity"])
+    ap.add_argument("--executed", type=int, default=8)
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     tr, ho = load(a.train), load(a.heldout)
     for rep in a.reps:
         for seed in a.seeds:
-            row = {**run(rep, seed, tr, ho, a.steps, a.executed), "train": a.train,
-                   "heldout": a.heldout, "train_clips": len(tr["y"])}
-            print(json.dumps(row), flush=True)
-            if a.out:
-                with open(a.out, "a") as f:
-                    f.write(json.dumps(row) + "\n")
+            emit({**run(rep, seed, tr, ho, a.steps, a.executed), "train": a.train,
+                  "heldout": a.heldout, "train_clips": len(tr["y"])}, a.out)
 
 
 if __name__ == "__main__":
