@@ -20,12 +20,9 @@ React app rendered from the server's data can match.
 
 from __future__ import annotations
 
-import os
-import shutil
 from pathlib import Path
 from typing import Any
 
-import pytest
 from mlflow_ui_helpers import (
     CHROMIUM,
     HOST,
@@ -41,7 +38,7 @@ from mlflow_ui_helpers import (
     tags,
     wait_ready,
 )
-from workflow_helpers import SMOKE, SmokeRun
+from workflow_helpers import SMOKE, SmokeRun, require_programs
 
 from mowm.config import Params, load_params
 
@@ -117,20 +114,9 @@ def check_printed_url(base: str, log: Path, params: Params) -> None:
     assert "Send your first trace" not in text, text[:3000]
 
 
-def require_chromium() -> None:
-    """Chromium is a system program the README's pip install does not bring: without it the
-    test skips with the install command, except under CI (``CI`` set), where it fails, so CI
-    never skips it silently (.ci/run installs it)."""
-    if shutil.which(CHROMIUM):
-        return
-    if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
-        raise AssertionError(f"{INSTALL_HINT} (CI: a missing browser is a failure)")
-    pytest.skip(INSTALL_HINT)
-
-
 def check_ui(wf: Path, params: Params, log: Path) -> None:
     """Serve ``<wf>/mlflow.db`` with ``mowm ui`` and check it over REST and in Chromium."""
-    require_chromium()
+    require_programs((CHROMIUM,), INSTALL_HINT)
     port = free_port()
     base = f"http://{HOST}:{port}"
     proc = start_server(wf, port, log)

@@ -11,6 +11,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 # What a run of the workflow reads: the entry file, the rules, schema, overlays and profiles, the
 # params, and the code that the rules list as inputs (the commands import the installed mowm).
@@ -25,14 +27,28 @@ def snakemake_env() -> dict[str, str]:
     return env
 
 
-def run_snakemake(args: list[str], cwd: Path, timeout: float = 120
-                  ) -> subprocess.CompletedProcess[str]:
-    """``python -m snakemake ARGS`` in ``cwd``; stdout and stderr together in ``.stdout``."""
-    env = snakemake_env()  # MLflow runs go to the scratch copy, never the user's store
+def run_snakemake(args: list[str], cwd: Path, timeout: float = 120,
+                  env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """``python -m snakemake ARGS`` in ``cwd`` (``env``: variables added to the run's);
+    stdout and stderr together in ``.stdout``."""
+    env = {**snakemake_env(), **(env or {})}
+    # MLflow runs go to the scratch copy, never the user's store
     env["MLFLOW_TRACKING_URI"] = f"sqlite:///{Path(cwd).resolve() / 'mlflow.db'}"
     return subprocess.run([sys.executable, "-m", "snakemake", *args], cwd=cwd, env=env,
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                           timeout=timeout, check=False)
+
+
+def require_programs(programs: tuple[str, ...], hint: str) -> None:
+    """System programs the README's pip install does not bring: without one of them the test
+    skips with ``hint`` (the install command), except under CI (``CI`` set), where it fails, so
+    CI never skips it silently (.ci/run installs them)."""
+    missing = [p for p in programs if shutil.which(p) is None]
+    if not missing:
+        return
+    if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+        raise AssertionError(f"{hint} (CI: missing {missing} is a failure)")
+    pytest.skip(f"{hint} (missing {missing})")
 
 
 SMOKE = "workflow/params/smoke.yaml"

@@ -1,6 +1,9 @@
 # Execution profile for a SLURM cluster (edit the values to your site):
-#   pip install snakemake-executor-plugin-slurm   # not in environment.lock
-#   snakemake --profile workflow/profiles/slurm --configfile workflow/params/paper.yaml all
+#   snakemake --profile workflow/profiles/slurm all --configfile workflow/params/paper.yaml
+# The executor (snakemake-executor-plugin-slurm) is in environment.lock; every job goes through
+# sbatch and its state is read with sacct, so the cluster needs accounting (slurmdbd).
+# tests/workflow/test_slurm.py runs the smoke DAG through this file on a one-node cluster
+# (.ci/slurm_cluster.sh) and checks its tables against the local run's.
 # Parameters never go here: they live in params.yaml and workflow/params/*.yaml overlays.
 executor: slurm
 jobs: 50                      # jobs queued or running at once
@@ -14,7 +17,8 @@ default-resources:
   # slurm_account: "myaccount"
   runtime: 120                # minutes
   mem_mb: 16000
-  cpus_per_task: 2
+  # no cpus_per_task: each job asks --cpus-per-task = its rule's threads, the torch threads its
+  # command pins (base.threads, policy.threads, eval.threads), as under `--cores`
 # set-resources:              # per-rule overrides: the GPU training rules
 #   train_policy:
 #     slurm_partition: "gpu"
