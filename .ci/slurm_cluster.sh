@@ -7,14 +7,17 @@
 #   .ci/slurm_cluster.sh up DIR     # start it; prints `export SLURM_CONF=DIR/slurm.conf`
 #   .ci/slurm_cluster.sh down DIR   # stop every daemon it started
 #
-# The node has the machine's CPUs and memory (`slurmd -C`) in one partition, `cpu`, the
-# partition of workflow/profiles/slurm. Daemons run as the calling user; their logs are in DIR.
+# The node has the machine's CPUs and memory (`slurmd -C`) and two GPUs declared as GRES over
+# empty files in DIR (Slurm schedules them, nothing uses them), in the partitions of
+# workflow/profiles/slurm: `cpu` (the default) and `gpu`. Jobs take the nice value of whoever
+# submits them (PropagatePrioProcess). Daemons run as the calling user; their logs are in DIR.
 # One path outside DIR: Slurm's default config path, /etc/slurm/slurm.conf, becomes a link to
 # DIR/slurm.conf, because the Snakemake job step drops SLURM_CONF from the environment of the
 # `srun` it runs inside each job (snakemake-executor-plugin-slurm#164). The script refuses to
 # start when that path holds anything but its own link, and `down` removes the link.
 set -euo pipefail
 
+export PATH="$PATH:/usr/sbin:/sbin"  # the daemons, for a user whose PATH lacks them
 usage() { echo "usage: $0 up|down DIR" >&2; exit 2; }
 [ $# -eq 2 ] || usage
 cmd=$1
@@ -137,9 +140,15 @@ AccountingStorageType=accounting_storage/slurmdbd
 AccountingStorageHost=127.0.0.1
 AccountingStoragePort=$((base + 2))
 AccountingStoragePass=$dir/munge/munge.sock
-$node NodeAddr=127.0.0.1 State=UNKNOWN
+PropagatePrioProcess=1
+GresTypes=gpu
+AccountingStorageTRES=gres/gpu
+$node Gres=gpu:2 NodeAddr=127.0.0.1 State=UNKNOWN
 PartitionName=cpu Nodes=$host Default=YES MaxTime=INFINITE State=UP
+PartitionName=gpu Nodes=$host MaxTime=INFINITE State=UP
 EOF
+touch "$dir/gpu0" "$dir/gpu1"  # stand-ins for /dev/nvidia0 and 1
+echo "NodeName=$host Name=gpu File=$dir/gpu[0-1]" >"$dir/gres.conf"
 export SLURM_CONF="$dir/slurm.conf"
 mkdir -p "$(dirname "$default_conf")"
 ln -s "$dir/slurm.conf" "$default_conf"
@@ -149,5 +158,8 @@ wait_for slurmdbd 30 sacctmgr -n list cluster
 slurmctld
 wait_for slurmctld 30 scontrol ping
 slurmd
+wait_for "the node" 60 bash -c "sinfo -h -N -o %t | grep -qvx 'unk\*\?'"
+# a node an earlier start of this folder drained (its state is kept in DIR/state) serves again
+scontrol update NodeName="$host" State=RESUME >/dev/null 2>&1 || true
 wait_for "the node" 60 bash -c "sinfo -h -N -o %t | grep -qx idle"
 echo "export SLURM_CONF=$dir/slurm.conf"

@@ -1,7 +1,8 @@
 """The smoke DAG through ``--profile workflow/profiles/slurm`` on a real one-node SLURM cluster
 (``.ci/slurm_cluster.sh``: munge, MariaDB, slurmdbd, slurmctld, slurmd on localhost): every job
-goes through ``sbatch``, Snakemake reads its state from ``sacct``, and the tables equal those of
-the session's local smoke run (MLflow ids masked)."""
+goes through ``sbatch``, the GPU rules on the ``gpu`` partition with one GPU each (the profile's
+``set-resources``), Snakemake reads the jobs' states from ``sacct``, and the tables equal those
+of the session's local smoke run (MLflow ids masked)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+import yaml
 from workflow_helpers import (
     ROOT,
     SMOKE,
@@ -45,12 +47,19 @@ def slurm_conf(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     assert not DEFAULT_CONF.is_symlink(), "down left the default config's link"
 
 
-def sacct_states(conf: str, ids: list[str]) -> dict[str, str]:
-    """Job id -> its final state in the cluster's accounting."""
-    out = subprocess.run(["sacct", "-X", "-n", "-P", "-o", "JobIDRaw,State", "-j", ",".join(ids)],
-                         env={**os.environ, "SLURM_CONF": conf}, capture_output=True, text=True,
-                         timeout=60, check=True).stdout
-    return dict(line.split("|", 1) for line in out.splitlines() if line)
+def sacct_jobs(conf: str, ids: list[str]) -> dict[str, tuple[str, str, str]]:
+    """Job id -> (partition, final state, allocated TRES) in the cluster's accounting."""
+    out = subprocess.run(["sacct", "-X", "-n", "-P", "-o", "JobIDRaw,Partition,State,AllocTRES",
+                          "-j", ",".join(ids)], env={**os.environ, "SLURM_CONF": conf},
+                         capture_output=True, text=True, timeout=60, check=True).stdout
+    rows = (line.split("|") for line in out.splitlines() if line)
+    return {job_id: (part, state, tres) for job_id, part, state, tres in rows}
+
+
+def gpu_rules() -> set[str]:
+    """The rules the profile's ``set-resources`` give a GPU."""
+    profile = yaml.safe_load((ROOT / "workflow/profiles/slurm/config.yaml").read_text())
+    return {rule for rule, res in profile["set-resources"].items() if res.get("gpu")}
 
 
 def test_smoke_dag_through_the_slurm_profile(slurm_conf: str, smoke_run: SmokeRun,
@@ -66,10 +75,15 @@ def test_smoke_dag_through_the_slurm_profile(slurm_conf: str, smoke_run: SmokeRu
     submitted = {rule for _, rule in jobs}
     assert len(rules) >= 10, proc.stdout[-4000:]
     assert rules <= submitted, f"rules run without a SLURM job: {sorted(rules - submitted)}"
-    ids = [job_id for job_id, _ in jobs]
-    states = sacct_states(slurm_conf, ids)
-    assert set(states) == set(ids), f"sacct knows {sorted(states)} of {ids}"
-    assert all(s == "COMPLETED" for s in states.values()), states
+    acct = sacct_jobs(slurm_conf, [job_id for job_id, _ in jobs])
+    assert set(acct) == {job_id for job_id, _ in jobs}, f"sacct knows {sorted(acct)} of {jobs}"
+    assert all(state == "COMPLETED" for _, state, _ in acct.values()), acct
+    gpu = gpu_rules()
+    assert {"train_policy", "train_pixel_wm", "train_latent_wm"} <= gpu
+    for job_id, rule in jobs:  # the profile's per-rule resources reach the scheduler
+        part, _, tres = acct[job_id]
+        want = ("gpu", True) if rule in gpu else ("cpu", False)
+        assert (part, "gres/gpu=1" in tres) == want, f"{rule} (job {job_id}): {part}, {tres}"
     profile = "smoke"
     assert_same_tables(wf / "reports" / profile, smoke_run.wf / "reports" / profile,
                        ("snakemake --cores 2", "snakemake --profile workflow/profiles/slurm"))

@@ -40,10 +40,12 @@ def run_snakemake(args: list[str], cwd: Path, timeout: float = 120,
 
 
 def require_programs(programs: tuple[str, ...], hint: str) -> None:
-    """System programs the README's pip install does not bring: without one of them the test
-    skips with ``hint`` (the install command), except under CI (``CI`` set), where it fails, so
-    CI never skips it silently (.ci/run installs them)."""
-    missing = [p for p in programs if shutil.which(p) is None]
+    """System programs the README's pip install does not bring (looked for on PATH and in
+    /usr/sbin, where Debian puts daemons): without one of them the test skips with ``hint`` (the
+    install command), except under CI (``CI`` set), where it fails, so CI never skips it
+    silently (.ci/run installs them)."""
+    path = os.pathsep.join([os.environ.get("PATH", ""), "/usr/sbin", "/sbin"])
+    missing = [p for p in programs if shutil.which(p, path=path) is None]
     if not missing:
         return
     if os.environ.get("CI", "").lower() in ("1", "true", "yes"):

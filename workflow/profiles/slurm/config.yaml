@@ -19,12 +19,14 @@ default-resources:
   mem_mb: 16000
   # no cpus_per_task: each job asks --cpus-per-task = its rule's threads, the torch threads its
   # command pins (base.threads, policy.threads, eval.threads), as under `--cores`
-# set-resources:              # per-rule overrides: the GPU training rules
-#   train_policy:
-#     slurm_partition: "gpu"
-#     gpu: 4                  # above 1: the rule runs its stage under torchrun on 4 processes
-#     runtime: 1440
-#     mem_mb: 64000
-#   train_pixel_wm:
-#     slurm_partition: "gpu"
-#     gpu: 1
+set-resources:                # the GPU rules: one GPU each on the `gpu` partition (--gpus=1)
+  train_policy: &gpu_job
+    slurm_partition: "gpu"    # your GPU partition
+    gpu: 1                    # above 1: the rule runs its stage under torchrun on that many processes
+    runtime: 1440             # minutes
+  train_pixel_wm: *gpu_job
+  train_latent_wm: *gpu_job
+  train_latent_decoder: *gpu_job
+  pretrain_encoder: *gpu_job
+  cache_tokens: *gpu_job      # the frozen encoder's forward pass (ViT-g at the paper's scale)
+  cache_features: *gpu_job    # the frozen world models' forward passes
