@@ -4,7 +4,9 @@
 # trains without it. On `none` it lifts single-task success by +0.101 over no front-end (two
 # seeds, 204 starts; session 26 in experiments/results/policy_recipe.md) and costs ~1.7x its
 # training time; `keypoint_strides: [2, 2]` (maps at 16 x 16) is cheaper (~1.5x) but loses
-# that gain (session 25).
+# that gain (session 25). In the main job (session 27) the six image variants gain +0.146 seen
+# avg len and +0.078 single-task over their models without it (both outside noise), for ~2x
+# their training time: the job would take an estimated 85-100 minutes, over its budget.
 policy:
   perception:
     keypoints: 16
