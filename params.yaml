@@ -102,6 +102,9 @@ clips:                     # `mowm preprocess`: clips with aligned temporal samp
   idle: keep               # keep | drop: clips on the non-idle frames only (steps that leave the
                            # commanded target unchanged with the fingers at rest; mowm.data.idle)
   idle_eps: 0.02           # |action| (relative) or |action change| (absolute) of an idle step
+  cameras: []              # other cameras stored beside rgb_static, each <split>/frames_<key>.npy
+                           # (CALVIN's rgb_gripper with data.gripper_camera; AgileX's
+                           # rgb_left_wrist, rgb_right_wrist), for policy.cameras
 
 tracking:                  # MLflow (browse with `mlflow ui --backend-store-uri sqlite:///mlflow.db`)
   uri: null                # null: $MLFLOW_TRACKING_URI, else sqlite:///<project>/mlflow.db
@@ -203,6 +206,10 @@ policy:                    # `mowm train-policy`: fusion (eq. 4-6) + diffusion h
                            # 116 against 88 minutes, past its 90-minute budget, with no gain
                            # outside noise in its own evaluation (policy_recipe.md, sessions
                            # 20-24)
+  cameras: []              # other cameras (of clips.cameras) every image variant's head reads,
+                           # each through a small CNN to camera_grid^2 tokens (mowm.policy.cameras;
+                           # []: the paper's policy, the static camera only)
+  camera_grid: 2
   head: transformer        # eps_theta: transformer (a token per action) | mlp (FiLM MLP)
   head_width: 128          # the denoiser's width
   head_depth: 3

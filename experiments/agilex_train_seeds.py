@@ -9,8 +9,15 @@ whose code, params, data and world models are links to the run's, so nothing of 
 touched (its policies, checkpoints and results are the seed's own: a shared checkpoint folder
 would resume the run's finished training).
 ``--jobs`` trainings run at once (one torch thread each, ``policy.threads``); the evaluations
-then run one at a time on ``base.threads``. One JSON line per variant to ``--out``: the seed,
-the held-out action error (``metrics.json``) and the closed-loop success (``results.json``).
+then run one at a time on ``base.threads`` (``--eval-threads``: that many instead, so that two
+invocations side by side never oversubscribe the cores). One JSON line per variant to
+``--out``: the seed, the overlay, the held-out action error (``metrics.json``) and the
+closed-loop success (``results.json``).
+
+``--overlay FILE`` adds a params file (e.g. ``workflow/params/agilex_wrist.yaml``: the wrist
+cameras for the policy). If it sets ``clips.cameras``, the work folder gets clips of its own,
+rebuilt by ``mowm preprocess``, and their ``frames.npy`` and ``index.npz`` must equal the run's
+byte for byte (so the run's feature cache and world models still fit them; it stops otherwise).
 
     python experiments/agilex_train_seeds.py --run . --work ../seed1 --seed 1 \\
         --variants none concat --out experiments/results/agilex_s16/train_seeds.jsonl
@@ -29,17 +36,22 @@ from pathlib import Path
 
 import yaml
 
-SHARED = ("mowm", "params.yaml", "workflow", "data")  # links to the run's
+SHARED = ("mowm", "params.yaml", "workflow")  # links to the run's (and data/*, its entries)
 MODELS = ("latent_decoder", "latent_wm", "pixel_wm", "pretrain_encoder")  # the frozen upstream
 
 
-def link_run(run: Path, work: Path) -> None:
+def link_run(run: Path, work: Path, own_clips: bool = False) -> None:
     """``work``: links to the run's code, params, data and upstream models; its own
-    ``models/policy``, ``checkpoints``, ``results``."""
+    ``models/policy``, ``checkpoints``, ``results`` (and ``data/clips`` with ``own_clips``)."""
     (work / "models").mkdir(parents=True, exist_ok=True)
+    (work / "data").mkdir(exist_ok=True)
     for name in SHARED:
         if not (work / name).exists():
             (work / name).symlink_to(run / name)
+    for entry in (run / "data").iterdir():
+        if not (work / "data" / entry.name).exists() and not (own_clips and
+                                                              entry.name == "clips"):
+            (work / "data" / entry.name).symlink_to(entry)
     db = run / "mlflow.db"  # a copy: two trainings creating a fresh one at once race on it
     if db.is_file() and not (work / db.name).exists():
         shutil.copy2(db, work / db.name)
@@ -58,6 +70,9 @@ def main() -> int:
     ap.add_argument("--seed", type=int, required=True)
     ap.add_argument("--variants", nargs="+", required=True)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--overlay", default=None, help="one more params file (after --params)")
+    ap.add_argument("--eval-threads", type=int, default=None,
+                    help="the evaluations' torch threads (default: base.threads)")
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
     run, work = Path(args.run).resolve(), Path(args.work).resolve()
@@ -65,14 +80,29 @@ def main() -> int:
     sys.path.insert(0, str(run))
     from mowm.config import load_params
 
-    profile = load_params(*[run / p for p in args.params]).base.profile
-    link_run(run, work)
+    files = [run / p for p in args.params]
+    extra = [Path(args.overlay).resolve()] if args.overlay else []
+    params = load_params(*files, *extra)
+    profile, own_clips = params.base.profile, bool(params.clips.cameras)
+    link_run(run, work, own_clips)
     overlay = work / f"seed{args.seed}.yaml"
-    overlay.write_text(yaml.safe_dump({"base": {"seed": args.seed}}))
-    flags = [x for p in [*args.params, overlay.name] for x in ("--params", p)]
+    base = {"seed": args.seed, **({"threads": args.eval_threads} if args.eval_threads else {})}
+    overlay.write_text(yaml.safe_dump({"base": base}))
+    flags = [x for p in [*args.params, *map(str, extra), overlay.name] for x in ("--params", p)]
     env = {**os.environ, "PYTHONPATH": str(run)}
     logs = work / "logs"
     logs.mkdir(parents=True, exist_ok=True)
+    if own_clips:  # the overlay's cameras: the same clips plus their frame stores
+        with (logs / "preprocess.log").open("w") as log:
+            subprocess.run(["mowm", "preprocess", "--no-progress", *flags], cwd=work, env=env,
+                           stdout=log, stderr=subprocess.STDOUT, check=True)
+        for split in ("training", "validation"):
+            for name in ("frames.npy", "index.npz"):
+                mine = work / params.clips.root / profile / split / name
+                theirs = run / params.clips.root / profile / split / name
+                if mine.read_bytes() != theirs.read_bytes():
+                    raise SystemExit(f"{mine} differs from {theirs}: the run's features do not "
+                                     "fit these clips")
     seconds: dict[str, float] = {}
     pending = list(args.variants)
     running: list[tuple[str, subprocess.Popen, float]] = []
@@ -102,6 +132,8 @@ def main() -> int:
                              .read_text())
         ev = json.loads((res / "results.json").read_text())
         row = {"variant": v, "train_seed": args.seed, "profile": profile,
+               "overlay": Path(args.overlay).name if args.overlay else None,
+               "cameras": list(params.policy.cameras),
                "action_mse": metrics.get("action_mse"),
                "action_mse_first": metrics.get("action_mse_first"),
                "success": ev["success"], "success_seed_std": ev["success_seed_std"],

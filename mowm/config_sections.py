@@ -216,6 +216,8 @@ class ClipsConfig:
     formats only). ``idle``: ``keep`` every frame, or ``drop`` the idle ones (the action leaves
     the commanded target unchanged, within ``idle_eps``, and the fingers rest:
     :mod:`mowm.data.idle`), so clips, frame offsets and chunks run on the non-idle frames.
+    ``cameras``: the format's other cameras stored beside the static one (``frames_<key>.npy``,
+    the same rows), for a policy that reads them (``policy.cameras``).
     """
 
     root: str = "data/clips"
@@ -227,8 +229,14 @@ class ClipsConfig:
     episode_end: str = "drop"
     idle: str = "keep"
     idle_eps: float = 0.02
+    cameras: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        bad = [c for c in self.cameras if not c.startswith("rgb_") or c == "rgb_static"]
+        if bad or len(set(self.cameras)) != len(self.cameras):
+            raise ParamsError(f"clips.cameras: {list(self.cameras)} must name distinct frame "
+                              "keys other than rgb_static (rgb_gripper; AgileX's "
+                              "rgb_left_wrist, rgb_right_wrist)")
         if self.episode_end not in ("drop", "hold"):
             raise ParamsError(f"clips.episode_end: drop or hold, got {self.episode_end!r}")
         if self.idle not in ("keep", "drop"):

@@ -153,6 +153,11 @@ class PolicyConfig(TrainSection):
     # cheap form (experiments/results/policy_recipe.md, sessions 20-24); `state` reads no
     # camera and trains without it
     perception: dict[str, Any] = field(default_factory=dict)
+    # other cameras of the clips (clips.cameras: CALVIN's rgb_gripper, AgileX's wrist cameras)
+    # that every image variant's head also reads, each through a small CNN to camera_grid^2
+    # tokens read once (mowm.policy.cameras); (): none, the paper's policy
+    cameras: tuple[str, ...] = ()
+    camera_grid: int = 2
     head: str = "transformer"  # eps_theta's network: transformer | mlp (mowm.policy.denoisers)
     head_width: int = 128  # the denoiser's width
     head_depth: int = 3
@@ -229,6 +234,11 @@ class PolicyConfig(TrainSection):
                               "phrase to draw")
         if self.action_space not in ("relative", "pose"):
             raise ParamsError(f"policy.action_space: {self.action_space!r} is not relative|pose")
+        if len(set(self.cameras)) != len(self.cameras) or "rgb_static" in self.cameras:
+            raise ParamsError(f"policy.cameras: {list(self.cameras)} must name distinct cameras "
+                              "of clips.cameras (rgb_static is the fusion's own)")
+        if self.camera_grid < 1:
+            raise ParamsError(f"policy.camera_grid: {self.camera_grid} must be >= 1")
 
 
 @dataclass(frozen=True, kw_only=True)

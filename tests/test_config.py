@@ -128,6 +128,13 @@ def test_an_empty_mapping_clears_and_a_partial_one_merges(tmp_path: Path) -> Non
     assert load_params(PARAMS, on, off, kp).policy.perception == {"keypoints": 8}
 
 
+def test_the_wrist_overlay_stores_and_reads_the_same_cameras() -> None:
+    p = load_params(PARAMS, ROOT / "workflow/params/agilex.yaml",
+                    ROOT / "workflow/params/agilex_wrist.yaml")
+    assert p.clips.cameras == p.policy.cameras == ("rgb_left_wrist", "rgb_right_wrist")
+    assert load_params(PARAMS).clips.cameras == load_params(PARAMS).policy.cameras == ()
+
+
 def test_unknown_key_names_key_and_file(tmp_path: Path) -> None:
     bad = _yaml(tmp_path, "sim:\n  imagesize: 128\n")
     with pytest.raises(ParamsError) as e:

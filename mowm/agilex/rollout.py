@@ -40,8 +40,12 @@ SUMMARY = "results.json"
 
 
 def _obs(obs: dict[str, np.ndarray]) -> dict[str, Any]:
-    """The dual-arm observation as the planner reads a CALVIN one (top camera, joints)."""
-    return {"rgb_obs": {"rgb_static": obs["cam_high"]}, "robot_obs": obs["qpos"]}
+    """The dual-arm observation as the planner reads a CALVIN one: the cameras under the
+    clips' frame keys (``rgb_static`` the top camera), the joints as ``robot_obs``."""
+    from mowm.data.agilex import FRAME_CAMERAS
+
+    return {"rgb_obs": {key: obs[cam] for key, cam in FRAME_CAMERAS.items() if cam in obs},
+            "robot_obs": obs["qpos"]}
 
 
 def run_episode(env: Any, planner: Any, task: Any, rng: np.random.Generator,

@@ -20,6 +20,8 @@ commanded target unchanged with the fingers at rest), so no chunk asks the polic
 On disk, per split, ``<clips.root>/<profile>/<split>/``:
 
 * ``frames.npy``: uint8 ``[F, H, W, 3]`` of exactly the frames the clips use (memory-mappable);
+* ``frames_<key>.npy``: the same rows of each of ``clips.cameras``' other cameras (none by
+  default);
 * ``index.npz``: per frame row ``frame_ids``, ``robot_obs``, ``scene_obs``, ``target_obs``
   (the controller's commanded target before the frame's action: for CALVIN the TCP pose, xyz +
   euler, the previous frame's absolute ``actions``, the measured TCP at an episode's first
@@ -62,6 +64,13 @@ from mowm.paths import clips_dir
 FORMAT = "mowm-clips/1"
 INDEX_FILE = "index.npz"
 FRAMES_FILE = "frames.npy"
+
+
+def camera_file(key: str) -> str:
+    """The frame store of camera ``key`` of ``clips.cameras`` (``frames_<key>.npy``)."""
+    return f"frames_{key}.npy"
+
+
 META_FILE = "meta.json"
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
@@ -170,11 +179,19 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
     frame_ids = np.unique(plan.frame_ids)
     action_ids = np.unique(plan.action_ids)
     rows = np.searchsorted(frame_ids, plan.frame_ids)
+    if cfg.cameras:  # a camera the format's frames lack: one error before anything is written
+        try:
+            split.frame(int(frame_ids[0]), list(cfg.cameras))
+        except DatasetError as e:
+            raise DatasetError(e.path, f"clips.cameras {list(cfg.cameras)}: {e.message}") from None
     out.mkdir(parents=True, exist_ok=True)
     size = cfg.image_size
     lay = split.layout  # what the format's frames hold (mowm.data.formats.FrameLayout)
     store = np.lib.format.open_memmap(out / FRAMES_FILE, mode="w+", dtype=np.uint8,
                                       shape=(len(frame_ids), size, size, 3))
+    cams = {key: np.lib.format.open_memmap(out / camera_file(key), mode="w+", dtype=np.uint8,
+                                           shape=(len(frame_ids), size, size, 3))
+            for key in cfg.cameras}  # the other cameras' images, the same rows
     robot_obs = np.zeros((len(frame_ids), lay.robot_obs), np.float32)
     scene_obs = np.zeros((len(frame_ids), lay.scene_obs), np.float32)
     rel = np.zeros((len(action_ids), lay.action_dim), np.float32)
@@ -194,7 +211,7 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
         keys = [lay.action_key] if is_action[i] else []
         if is_prev[i] and lay.target_key not in keys:
             keys.append(lay.target_key)
-        keys += ["rgb_static", "robot_obs", "scene_obs"] if is_frame[i] else []
+        keys += ["rgb_static", "robot_obs", "scene_obs", *cams] if is_frame[i] else []
         f = split.frame(int(fid), keys)
         if is_prev[i]:
             prev_actions[int(fid)] = np.asarray(f[lay.target_key], np.float32)[:lay.target_dim]
@@ -207,13 +224,16 @@ def build_split(split: CalvinSplit, cfg: ClipsConfig, out: Path, *, source: str,
                                    f"from {tuple(source_shape)} of {source_file.name}, the "
                                    "first frame read; the frames of a split share one size")
             store[r] = resize_image(img, size)
+            for key, cam in cams.items():
+                cam[r] = resize_image(f[key], size)
             robot_obs[r], scene_obs[r] = f["robot_obs"], f["scene_obs"]
             r += 1
         if is_action[i]:
             rel[a] = f[lay.action_key]
             a += 1
-    store.flush()
-    del store
+    for arr in (store, *cams.values()):
+        arr.flush()
+    del store, cams
     scene_names = sorted(split.scene_info, key=lambda k: split.scene_info[k][0])
     frame_scene = np.full(len(frame_ids), -1, np.int64)  # the scene_info range of each row
     for i, name in enumerate(scene_names):
@@ -301,6 +321,7 @@ class LazyFrames:
 
     path: Path
     _frames: np.ndarray | None = None
+    _cameras: dict[str, np.ndarray] | None = None
 
     @property
     def frames(self) -> np.ndarray:
@@ -309,8 +330,22 @@ class LazyFrames:
             self._frames = np.load(self.path / FRAMES_FILE, mmap_mode="r")
         return self._frames
 
+    def camera(self, key: str) -> np.ndarray:
+        """The memory-mapped store [F, H, W, 3] of another camera (``clips.cameras``), the
+        same rows as :attr:`frames`."""
+        if self._cameras is None:
+            self._cameras = {}
+        if key not in self._cameras:
+            f = self.path / camera_file(key)
+            if not f.is_file():
+                raise DatasetError(self.path, f"no {camera_file(key)}: these clips were made "
+                                   f"without camera {key!r} (add it to clips.cameras and rerun "
+                                   "`mowm preprocess`)")
+            self._cameras[key] = np.load(f, mmap_mode="r")
+        return self._cameras[key]
+
     def __getstate__(self) -> dict[str, Any]:
-        return {**self.__dict__, "_frames": None}
+        return {**self.__dict__, "_frames": None, "_cameras": None}
 
 
 class ClipDataset(LazyFrames, Dataset):
@@ -354,5 +389,5 @@ class ClipDataset(LazyFrames, Dataset):
         }
 
 
-__all__ = ["ClipDataset", "ClipPlan", "LazyFrames", "build_split", "clips_layout",
-           "load_index", "plan_clips", "preprocess", "resize_image", "save_npz"]
+__all__ = ["ClipDataset", "ClipPlan", "LazyFrames", "build_split", "camera_file",
+           "clips_layout", "load_index", "plan_clips", "preprocess", "resize_image", "save_npz"]

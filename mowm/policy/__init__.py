@@ -9,6 +9,8 @@
   [B, 3, H, W] in [0, 1] (the clip's current frame): only those the variant needs
   (:meth:`Policy.needs`), others may be absent or ``None``;
 * ``scene_obs`` [B, 24] (raw, the privileged scene state): for the ``state`` diagnostic;
+* ``rgb_gripper`` / ``rgb_left_wrist`` / ... [B, 3, H, W] in [0, 1]: the other cameras of
+  ``policy.cameras`` (:mod:`mowm.policy.cameras`), for every image variant;
 * ``text_pooled`` [B, D_text] and ``robot_obs`` [B, 15] (raw): always;
 * ``target_obs`` [B, 6] (raw): the controller's commanded TCP pose (xyz, euler), with
   ``policy.commanded_pose`` (on in the default profile; neither eq. 7 nor VPP's CALVIN policy
@@ -37,6 +39,7 @@ import torch
 from mowm.config import PolicyConfig
 from mowm.data.formats import CALVIN_LAYOUT
 from mowm.policy.action_space import to_pose, to_relative
+from mowm.policy.cameras import CameraTokens
 from mowm.policy.fusion import FUSIONS, build_fusion
 from mowm.policy.head import DiffusionHead, HeadCondition
 from mowm.policy.normalize import (
@@ -51,14 +54,16 @@ from mowm.policy.perception import Perception, perception_settings, with_percept
 from mowm.saved_model import CONFIG_FILE, MODEL_FILE, SavedModel
 
 FORMAT = "mowm-policy/1"
-ARCH_KEYS = ("dim", "fusion_heads", "fusion", "perception", "head", "head_width", "head_depth",
-             "head_heads", "head_global", "ffn_mult", "dropout", "diffusion_steps_train",
-             "diffusion_steps_sample", "sampler", "beta_schedule", "execute_steps", "prediction",
-             "angles", "robot_state", "commanded_pose", "action_space")
+ARCH_KEYS = ("dim", "fusion_heads", "fusion", "perception", "cameras", "camera_grid", "head",
+             "head_width", "head_depth", "head_heads", "head_global", "ffn_mult", "dropout",
+             "diffusion_steps_train", "diffusion_steps_sample", "sampler", "beta_schedule",
+             "execute_steps", "prediction", "angles", "robot_state", "commanded_pose",
+             "action_space")
 # keys a model saved before they existed lacks
 ARCH_DEFAULTS = {"prediction": "epsilon", "head": "transformer", "head_global": False,
                  "angles": "raw", "robot_state": "full", "commanded_pose": False,
-                 "action_space": "relative", "fusion": {}, "perception": {}}
+                 "action_space": "relative", "fusion": {}, "perception": {}, "cameras": (),
+                 "camera_grid": 2}
 # saved before policy.fusion: {top-level key: the variant whose setting it is now}
 MOVED_TO_FUSION = {"frame_channels": "none", "scene_tokens": "state",
                    "scene_relative": "state", "scene_text": "state", "scene_yaw": "state",
@@ -112,6 +117,12 @@ class Policy(SavedModel):
                 robot_dims=self.robot_dims, image_size=image_size)
         once = self.perception is not None and self.perception_settings.placement == "once"
         extra_tokens = self.perception.out_tokens if once else 0
+        self.cameras: CameraTokens | None = None
+        if cfg.cameras and (f.needs_pixel or f.needs_latent or f.needs_frame):
+            # like the front-end: the `state` diagnostic reads no camera (saved: cameras [])
+            self.cameras = CameraTokens(tuple(cfg.cameras), dim=cfg.dim, grid=cfg.camera_grid,
+                                        image_size=image_size)
+            extra_tokens += self.cameras.out_tokens
         if self.perception is not None and not once:
             n_tokens_out += self.perception.out_tokens
         state_in = len(self.robot_dims) + len(self.angles) + (6 if cfg.commanded_pose else 0)
@@ -127,6 +138,7 @@ class Policy(SavedModel):
         own = self.fusion.needs()
         target = self.cfg.commanded_pose or self.pose
         seen = self.perception.needs() if self.perception is not None else ()
+        seen += self.cameras.needs() if self.cameras is not None else ()
         keys = (*seen, "text_pooled", "robot_obs") + (("target_obs",) if target else ())
         return (*own, *(k for k in keys if k not in own))
 
@@ -196,6 +208,9 @@ class Policy(SavedModel):
             extra = self.perception(batch["frame"], batch["robot_obs"], batch["text_pooled"])
             if self.perception_settings.placement == "every_step":
                 tokens, extra = with_perception(tokens, extra), None
+        if self.cameras is not None:  # the other cameras' tokens, read once (cameras.py)
+            cams = self.cameras({k: batch.get(k) for k in self.cameras.needs()})
+            extra = cams if extra is None else torch.cat([extra, cams.to(extra.dtype)], dim=1)
         text = batch["text_pooled"]
         if self.training and self.cfg.text_noise > 0:  # an augmentation for unseen phrasings
             noise = torch.randn_like(text)
@@ -248,6 +263,7 @@ class Policy(SavedModel):
                            for k, v in dataclasses.asdict(own).items()}}
         arch["perception"] = (self.perception_settings.to_dict()
                               if self.perception is not None else {})
+        arch["cameras"] = list(self.cameras.cameras) if self.cameras is not None else []
         return {"format": FORMAT, **arch, **{k: getattr(self, k) for k in SHAPE_KEYS}}
 
     @classmethod
@@ -260,6 +276,7 @@ class Policy(SavedModel):
             own = {k: config[k] for k, v in MOVED_TO_FUSION.items()
                    if k in config and v == config["variant"]}
             arch["fusion"] = {config["variant"]: own} if own else {}
+        arch["cameras"] = tuple(arch["cameras"])
         shapes = {k: config[k] for k in SHAPE_KEYS}
         return cls(PolicyConfig(**arch), shapes.pop("variant"), **shapes)
 

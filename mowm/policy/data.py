@@ -4,7 +4,8 @@ Item ``i`` of :class:`PolicyClips` is the batch mapping :class:`mowm.policy.Poli
 ``phi_pixel`` / ``phi_latent`` (from :class:`~mowm.policy.features.FeatureCache`, only the
 streams asked for), ``frame`` [3, H, W] (the current frame; for variants that read it),
 ``text_pooled`` [D_text] (the instruction's pooled embedding), ``robot_obs`` [15],
-``scene_obs`` [24] (for variants that read it), ``target_obs`` [6] (the commanded TCP pose,
+``scene_obs`` [24] (for variants that read it), each camera of ``policy.cameras`` [3, H, W]
+(``rgb_gripper``, ``rgb_left_wrist``, ...), ``target_obs`` [6] (the commanded TCP pose,
 with ``policy.commanded_pose``), ``fixtures`` [6, 3] (the scene's fixture positions, with
 ``policy.fusion.state.scene_layout``) and ``actions`` [chunk, 7] (raw ``rel_actions``).
 
@@ -55,6 +56,9 @@ class PolicyClips(Dataset):
         if "target_obs" in self.needs and "target_obs" not in self.clips.index:
             raise ValueError(f"{clips_dir}: the clips index has no target_obs (made before "
                              "policy.commanded_pose existed): rerun `mowm preprocess`")
+        self.cameras = tuple(k for k in self.needs if k.startswith("rgb_"))  # policy.cameras
+        for key in self.cameras:
+            self.clips.camera(key)  # clips made without it: one error naming clips.cameras
         self.fixtures = None  # [rows, 6, 3] with policy.fusion.state.scene_layout
         if "fixtures" in self.needs:
             from mowm.policy.scene_objects import frame_fixtures
@@ -106,6 +110,10 @@ class PolicyClips(Dataset):
         }
         if "frame" in self.needs:
             item["frame"] = c["frames"][0]
+        for key in self.cameras:
+            row = int(c["frame_rows"][0])
+            item[key] = torch.from_numpy(np.ascontiguousarray(self.clips.camera(key)[row])) \
+                .permute(2, 0, 1).float().div_(255.0)
         for key in ("scene_obs", "target_obs"):
             if key in self.needs:
                 row = int(c["frame_rows"][0])
@@ -132,10 +140,9 @@ class PolicyClips(Dataset):
             "actions": torch.from_numpy(idx["actions"][c].astype(np.float32)),
         }
         if "frame" in self.needs:
-            order = np.argsort(rows[:, 0], kind="stable")  # a memmap reads sorted rows faster
-            frames = np.empty((len(ix), *self.clips.frames.shape[1:]), dtype=np.uint8)
-            frames[order] = self.clips.frames[rows[order, 0]]
-            out["frame"] = torch.from_numpy(frames).permute(0, 3, 1, 2).float().div_(255.0)
+            out["frame"] = read_images(self.clips.frames, rows[:, 0])
+        for key in self.cameras:  # the other cameras (policy.cameras), the same rows
+            out[key] = read_images(self.clips.camera(key), rows[:, 0])
         for key in ("scene_obs", "target_obs"):
             if key in self.needs:
                 out[key] = torch.from_numpy(idx[key][rows[:, 0]].astype(np.float32))
@@ -155,10 +162,19 @@ class PolicyClips(Dataset):
         return self.clips.path
 
 
+def read_images(store: np.ndarray, rows: np.ndarray) -> torch.Tensor:
+    """Rows ``rows`` of a uint8 frame store [F, H, W, 3] -> float [B, 3, H, W] in [0, 1] (read
+    in sorted order: a memmap reads sorted rows faster)."""
+    order = np.argsort(rows, kind="stable")
+    frames = np.empty((len(rows), *store.shape[1:]), dtype=np.uint8)
+    frames[order] = store[rows[order]]
+    return torch.from_numpy(frames).permute(0, 3, 1, 2).float().div_(255.0)
+
+
 def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """The DataLoader's collate_fn for :class:`PolicyClips`: its ``__getitems__`` already
     stacked the batch."""
     return batch
 
 
-__all__ = ["PolicyClips", "collate_batch"]
+__all__ = ["PolicyClips", "collate_batch", "read_images"]

@@ -8,8 +8,9 @@ cache the policy trained on), the policy samples an action chunk (DDIM), and the
 The world models run in ``features.precision`` (as the cache did), the policy in
 ``policy.precision`` (as it trained; each falls back on ``base.precision``).
 With ``policy.commanded_pose`` the policy also reads the robot controller's target pose
-(:func:`commanded_pose`), with ``policy.fusion.state.scene_layout`` the env's fixture
-positions. With
+(:func:`commanded_pose`), with ``policy.cameras`` the other cameras' frames (resized as the
+static one; CALVIN's gripper camera needs ``sim.gripper_camera``), with
+``policy.fusion.state.scene_layout`` the env's fixture positions. With
 ``policy.instruction_snap`` an unseen instruction is replaced by the nearest training one
 first (:mod:`mowm.policy.instructions`); a policy trained with ``policy.text: task`` reads the
 condition of the nearest training instruction's task (the world models still read the
@@ -49,6 +50,15 @@ def commanded_pose(env: Any) -> np.ndarray:
     robot = env.robot
     return np.concatenate([np.asarray(robot.target_pos, np.float64),
                            np.asarray(robot.target_orn, np.float64)]).astype(np.float32)
+
+
+def camera_image(obs: dict, key: str) -> np.ndarray:
+    """``obs["rgb_obs"][key]``, or one error saying which setting renders it."""
+    try:
+        return obs["rgb_obs"][key]
+    except KeyError:
+        raise ValueError(f"policy.cameras reads {key!r}, which the env does not render "
+                         "(CALVIN's rgb_gripper: sim.gripper_camera: true)") from None
 
 
 def variant_needs_images(variant: str) -> bool:
@@ -156,6 +166,11 @@ class MoWMPlanner:
             frame = torch.from_numpy(np.ascontiguousarray(np.stack(imgs))).permute(0, 3, 1, 2)
             frame = frame.float() / 255
             batch.update(self.wm.features(frame, list(instructions)), frame=frame)
+        cameras = self.policy.cameras.cameras if self.policy.cameras is not None else ()
+        for key in cameras:  # policy.cameras: the other cameras' current frames
+            imgs = [resize_image(np.asarray(camera_image(o, key)), self.size) for o in obs]
+            batch[key] = torch.from_numpy(np.ascontiguousarray(np.stack(imgs))) \
+                .permute(0, 3, 1, 2).float() / 255
         if "scene_obs" in self.policy.needs():
             batch["scene_obs"] = stack([o["scene_obs"] for o in obs])
         if self.tasks is not None:
@@ -211,5 +226,5 @@ def _factory(variant: str) -> Callable[[Any, Params], MoWMPlanner]:
 for _name in FUSIONS.names():
     POLICIES.register(f"{PREFIX}{_name}")(_factory(_name))
 
-__all__ = ["PREFIX", "MoWMPlanner", "commanded_pose", "inference_settings", "settings_tag",
-           "variant_needs_images"]
+__all__ = ["PREFIX", "MoWMPlanner", "camera_image", "commanded_pose", "inference_settings",
+           "settings_tag", "variant_needs_images"]

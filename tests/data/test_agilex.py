@@ -221,3 +221,34 @@ def test_cli_preprocess_agilex(dataset: Path, tmp_path: Path,
     err = capsys.readouterr().err
     assert "episode_0.hdf5" in err and "cam_high" in err and "Traceback" not in err
     assert not (tmp_path / "clips2" / "default").exists()
+
+
+def test_clips_store_the_wrist_cameras(dataset: Path, tmp_path: Path) -> None:
+    """clips.cameras: each other camera's frames beside the top one's, the same rows."""
+    cfg = ClipsConfig(T=3, interval=10, stride=4, image_size=8,
+                      cameras=("rgb_left_wrist", "rgb_right_wrist"))
+    build_split(open_split(dataset, "training"), cfg, tmp_path / "training",
+                source=str(dataset), progress=False)
+    ds = ClipDataset(tmp_path / "training")
+    index, meta = load_index(tmp_path / "training")
+    assert meta["params"]["cameras"] == ["rgb_left_wrist", "rgb_right_wrist"]
+    ids = index["frame_ids"]  # step t of its episode: pixel = (t + 10 c) % 256 for camera c
+    t = np.where(ids < LENGTHS[0], ids, ids - LENGTHS[0])
+    for c, key in ((1, "rgb_left_wrist"), (2, "rgb_right_wrist")):
+        store = ds.camera(key)
+        assert store.shape == ds.frames.shape
+        np.testing.assert_array_equal(store[:, 0, 0, 0], (t + 10 * c) % 256)
+    np.testing.assert_array_equal(ds.frames[:, 0, 0, 0], t % 256)  # the top camera
+    with pytest.raises(DatasetError, match="clips.cameras"):
+        ds.camera("rgb_gripper")
+    pickle.loads(pickle.dumps(ds)).camera("rgb_left_wrist")  # a worker opens its own map
+
+
+def test_a_camera_the_format_lacks_is_one_error(dataset: Path, tmp_path: Path) -> None:
+    cfg = ClipsConfig(T=3, interval=10, stride=4, image_size=8, cameras=("rgb_gripper",))
+    with pytest.raises(DatasetError, match=r"clips.cameras \['rgb_gripper'\].*rgb_gripper"):
+        build_split(open_split(dataset, "training"), cfg, tmp_path / "training",
+                    source=str(dataset), progress=False)
+    assert not (tmp_path / "training").exists()
+    with pytest.raises(ValueError, match="clips.cameras"):
+        ClipsConfig(cameras=("rgb_static",))

@@ -130,3 +130,34 @@ def test_eval_agilex_resumes_and_table3(branch: tuple[Path, list[str]],
     assert f"| {mse:.3g} |" in text and mse != float(f"{mse:.3f}")
     summary = json.loads((tmp / "reports" / "agilex_smoke" / "summary.json").read_text())
     assert summary["variants"]["none"]["seeds"] == [0, 1]
+
+
+def test_wrist_cameras_train_and_roll_out(branch: tuple[Path, list[str]],
+                                          capsys: pytest.CaptureFixture[str],
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """policy.cameras: the wrist cameras' tokens for the head, from clips that store them
+    (clips.cameras), and the same cameras in the closed loop; clips without them are refused."""
+    tmp, args = branch
+    monkeypatch.chdir(tmp)
+    cams = tmp / "cams.yaml"
+    cams.write_text(f"policy: {{cameras: [rgb_left_wrist, rgb_right_wrist], camera_grid: 2, "
+                    f"out: {tmp / 'policy_cams'}}}\n")
+    assert main(["train-policy", "--variant", "none", *args, "--params", str(cams),
+                 "--no-progress"]) == 1
+    assert "clips.cameras" in capsys.readouterr().err  # the fixture's clips have none
+    clips = tmp / "clips_cams.yaml"
+    clips.write_text(f"clips: {{root: {tmp / 'clips_cams'}, cameras: [rgb_left_wrist, "
+                     "rgb_right_wrist]}\n")
+    cargs = [*args, "--params", str(clips), "--params", str(cams)]
+    assert main(["preprocess", *cargs, "--no-progress"]) == 0
+    assert main(["train-policy", "--variant", "none", *cargs, "--no-progress"]) == 0
+    capsys.readouterr()
+    cfg = json.loads((tmp / "policy_cams" / "agilex_smoke" / "none" / "model_config.json")
+                     .read_text())
+    assert cfg["cameras"] == ["rgb_left_wrist", "rgb_right_wrist"] and cfg["camera_grid"] == 2
+    ev = tmp / "ev_cams.yaml"
+    ev.write_text("agilex: {eval_seeds: [0], eval_episodes: 1, ep_len: 8, image_size: 32, "
+                  "tasks: [push_together]}\n")
+    assert main(["eval-agilex", "--variant", "none", *cargs, "--params", str(ev),
+                 "--out", str(tmp / "ev_cams"), "--no-progress"]) == 0
+    assert json.loads((tmp / "ev_cams" / "results.json").read_text())["episodes"] == 1

@@ -106,6 +106,7 @@ properties:
       episode_end: {type: string, enum: [drop, hold]}
       idle: {type: string, enum: [keep, drop]}
       idle_eps: {type: number, exclusiveMinimum: 0}
+      cameras: {type: array, items: {type: string}}
   tracking:
     type: object
     additionalProperties: false
@@ -247,6 +248,8 @@ properties:
           aux_objects: {type: number, minimum: 0}
           perceived_objects: {type: boolean}
           placement: {type: string, enum: [every_step, once]}
+      cameras: {type: array, items: {type: string}}
+      camera_grid: {type: integer, minimum: 1}
       head: {type: string, enum: [transformer, mlp]}
       head_width: {type: integer, minimum: 4}
       head_depth: {type: integer, minimum: 1}
