@@ -205,6 +205,7 @@ stages:
         - mowm/policy/__init__.py
         - mowm/policy/action_space.py
         - mowm/policy/blocks.py
+        - mowm/policy/cameras.py
         - mowm/policy/data.py
         - mowm/policy/denoisers.py
         - mowm/policy/features.py

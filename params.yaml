@@ -103,7 +103,7 @@ clips:                     # `mowm preprocess`: clips with aligned temporal samp
                            # commanded target unchanged with the fingers at rest; mowm.data.idle)
   idle_eps: 0.02           # |action| (relative) or |action change| (absolute) of an idle step
   cameras: []              # other cameras stored beside rgb_static, each <split>/frames_<key>.npy
-                           # (CALVIN's rgb_gripper with data.gripper_camera; AgileX's
+                           # (CALVIN's rgb_gripper with sim.gripper_camera; AgileX's
                            # rgb_left_wrist, rgb_right_wrist), for policy.cameras
 
 tracking:                  # MLflow (browse with `mlflow ui --backend-store-uri sqlite:///mlflow.db`)

@@ -9,16 +9,29 @@ row per ``--pair`` (``label=A_DIR,B_DIR``: A - B), with each folder's avg len, a
 
     python experiments/chains_compare.py \\
         --pair none=<new arm>/seen3,<old arm>/seen3 --pair concat=<new>/seen3_concat,<old>/...
+
+With ``--agilex`` the folders are `mowm eval-agilex` ones and the outcome is an episode's
+success: the episode ``(seed, task, episode)`` draws its scene from the same rng in every
+evaluation (:mod:`mowm.agilex.rollout`), so the pairs are the episodes.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from mowm.report.compare import chain_outcomes, paired_bootstrap  # noqa: E402
+
+
+def episode_outcomes(folder: Path) -> dict[tuple, int]:
+    """``{(seed, task, episode): success}`` of a `mowm eval-agilex` folder's results.jsonl
+    (its first line is the header)."""
+    lines = (folder / "results.jsonl").read_text().splitlines()[1:]
+    return {(r["seed"], r["task"], r["episode"]): int(r["success"])
+            for r in map(json.loads, filter(str.strip, lines))}
 
 
 def row(label: str, a: dict[tuple, int], b: dict[tuple, int]) -> str:
@@ -33,8 +46,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--pair", action="append", required=True, metavar="LABEL=A_DIR,B_DIR")
     p.add_argument("--pooled", action="store_true", help="also a row over all pairs' chains")
+    p.add_argument("--agilex", action="store_true",
+                   help="eval-agilex folders: the episodes' success")
     args = p.parse_args()
-    print("| pair | A avg len | B avg len | A - B | 95 % paired bootstrap | chains "
+    read, what, unit = ((episode_outcomes, "success", "episodes") if args.agilex
+                        else (chain_outcomes, "avg len", "chains"))
+    print(f"| pair | A {what} | B {what} | A - B | 95 % paired bootstrap | {unit} "
           "| outside noise? |")
     print("|---|---|---|---|---|---|---|")
     pool_a: dict[tuple, int] = {}
@@ -44,7 +61,7 @@ def main() -> None:
         a_dir, _, b_dir = dirs.partition(",")
         if not label or not a_dir or not b_dir:
             p.error(f"--pair {spec!r}: expected LABEL=A_DIR,B_DIR")
-        a, b = chain_outcomes(Path(a_dir)), chain_outcomes(Path(b_dir))
+        a, b = read(Path(a_dir)), read(Path(b_dir))
         print(row(label, a, b))
         pool_a.update({(label, *k): v for k, v in a.items()})
         pool_b.update({(label, *k): v for k, v in b.items()})

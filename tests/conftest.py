@@ -13,9 +13,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def write_moving_square(split_dir: Path, *, episodes: int = 2, length: int = 60,
-                        size: int = 32, seed: int = 0) -> None:
+                        size: int = 32, seed: int = 0, gripper: bool = False) -> None:
     """A CALVIN-format split where a coloured square moves at a constant, per-window velocity
-    (real motion for the world models to learn), robot_obs[0:2] = its position."""
+    (real motion for the world models to learn), robot_obs[0:2] = its position; with
+    ``gripper`` an ``rgb_gripper`` image too (the static one's colours inverted)."""
     from mowm.data.calvin import CalvinWriter
 
     rng = np.random.default_rng(seed)
@@ -37,8 +38,9 @@ def write_moving_square(split_dir: Path, *, episodes: int = 2, length: int = 60,
                 rel[:2] = vel
                 scene = np.zeros(24)
                 scene[:2] = pos
+                cams = {"rgb_gripper": 255 - img} if gripper else {}
                 w.write_frame(frame, rgb_static=img, actions=rel.copy(), rel_actions=rel,
-                              robot_obs=obs, scene_obs=scene)
+                              robot_obs=obs, scene_obs=scene, **cams)
                 pos = pos + vel
                 frame += 1
             ep_ids.append((a, frame - 1))

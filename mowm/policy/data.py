@@ -112,7 +112,7 @@ class PolicyClips(Dataset):
             item["frame"] = c["frames"][0]
         for key in self.cameras:
             row = int(c["frame_rows"][0])
-            item[key] = torch.from_numpy(np.ascontiguousarray(self.clips.camera(key)[row])) \
+            item[key] = torch.from_numpy(np.array(self.clips.camera(key)[row])) \
                 .permute(2, 0, 1).float().div_(255.0)
         for key in ("scene_obs", "target_obs"):
             if key in self.needs:
