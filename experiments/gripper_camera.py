@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from policy_curve import MODELS, ROOT  # noqa: E402 (the upstream models a work folder links)
+from policy_curve import ROOT, link_upstream  # noqa: E402 (the same work-folder layout)
 from policy_curve import mowm as run_stage  # noqa: E402 (the same runner and log)
 
 CAMERA = "rgb_gripper"
@@ -71,12 +71,7 @@ def arm_dir(run_dir: Path, work: Path, arm: str, seed: int) -> Path:
     if d.exists():
         return d
     d.mkdir()
-    (d / "data").symlink_to(work / "data")
-    (d / "models").mkdir()
-    for m in MODELS:
-        if (run_dir / "models" / m).exists():
-            (d / "models" / m).symlink_to(run_dir / "models" / m)
-    (d / "params.yaml").symlink_to(ROOT / "params.yaml")
+    link_upstream(run_dir, d, work / "data")
     (d / "overlay.yaml").write_text(
         f"base: {{seed: {seed}, threads: 1}}\npolicy: {{threads: 1}}\n"
         f"clips: {{cameras: [{CAMERA}]}}\ntracking: {{uri: sqlite:///mlflow.db}}\n"

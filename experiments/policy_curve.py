@@ -30,10 +30,10 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = ("pretrain_encoder", "latent_wm", "latent_decoder", "pixel_wm")
 
 
-def link_upstream(run_dir: Path, d: Path) -> None:
-    """``d``: links to the run's data, its upstream models and the checkout's params.yaml, and a
-    ``models/`` folder of its own for the policies it trains."""
-    (d / "data").symlink_to(run_dir / "data")
+def link_upstream(run_dir: Path, d: Path, data: Path | None = None) -> None:
+    """``d``: links to the run's data (or ``data``), its upstream models and the checkout's
+    params.yaml, and a ``models/`` folder of its own for the policies it trains."""
+    (d / "data").symlink_to(data or run_dir / "data")
     (d / "models").mkdir()
     for m in MODELS:
         if (run_dir / "models" / m).exists():

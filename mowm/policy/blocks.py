@@ -13,6 +13,8 @@ bf16, one thread; ``mowm bench train`` shows the step).
 
 from __future__ import annotations
 
+import math
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -100,3 +102,16 @@ class Decoder(nn.Module):
 
 
 __all__ = ["Attention", "Decoder", "DecoderBlock", "EncoderBlock"]
+
+
+def frame_cnn(channels: tuple[int, ...], dim: int, grid: int) -> list[nn.Module]:
+    """A frame [B, 3, H, W] -> [B, dim, grid, grid]: one stride-2 3x3 conv + GroupNorm + SiLU
+    per width of ``channels``, a 1x1 conv to ``dim``, average pooling to ``grid`` x ``grid``
+    (the ``none`` variant's frame encoder and the other cameras' of ``policy.cameras``)."""
+    layers: list[nn.Module] = []
+    c_in = 3
+    for c in channels:
+        layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1),
+                   nn.GroupNorm(math.gcd(8, c), c), nn.SiLU()]
+        c_in = c
+    return [*layers, nn.Conv2d(c_in, dim, 1), nn.AdaptiveAvgPool2d(grid)]

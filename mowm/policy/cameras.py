@@ -14,10 +14,10 @@ camera alone: their features are eq. 1-3's. Off (``[]``, the default) the policy
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import nn
+
+from mowm.policy.blocks import frame_cnn
 
 #: the CNN's widths (stride 2 each: 64 px -> 16 x 16 before pooling)
 CHANNELS = (32, 64)
@@ -34,19 +34,10 @@ class CameraTokens(nn.Module):
             raise ValueError(f"policy.camera_grid: {grid} exceeds the {image_size} px frame "
                              f"halved {len(CHANNELS)} times")
         self.cameras, self.image_size = tuple(cameras), image_size
-        self.cnns = nn.ModuleList(self._cnn(dim, grid) for _ in self.cameras)
+        self.cnns = nn.ModuleList(nn.Sequential(*frame_cnn(CHANNELS, dim, grid))
+                                  for _ in self.cameras)
         self.pos = nn.Parameter(torch.randn(len(self.cameras), grid * grid, dim) * 0.02)
         self.out_tokens = len(self.cameras) * grid * grid
-
-    @staticmethod
-    def _cnn(dim: int, grid: int) -> nn.Sequential:
-        layers: list[nn.Module] = []
-        c_in = 3
-        for c in CHANNELS:
-            layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1),
-                       nn.GroupNorm(math.gcd(8, c), c), nn.SiLU()]
-            c_in = c
-        return nn.Sequential(*layers, nn.Conv2d(c_in, dim, 1), nn.AdaptiveAvgPool2d(grid))
 
     def needs(self) -> tuple[str, ...]:
         """The policy-batch keys it reads: the cameras' own (``rgb_gripper``, ...)."""

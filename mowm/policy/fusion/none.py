@@ -13,12 +13,12 @@ any number of steps (repeating the tokens T times would add no information).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
 from torch import nn
 
+from mowm.policy.blocks import frame_cnn
 from mowm.policy.fusion import FUSIONS, Fusion, token_grid
 
 
@@ -47,14 +47,7 @@ class FrameFusion(Fusion):
             raise ValueError(f"fusion 'none': image_size {image_size} halved "
                              f"{len(channels)} times is smaller than the {grid} x "
                              f"{grid} token grid (shorten policy.fusion.none.frame_channels)")
-        layers: list[nn.Module] = []
-        c_in = 3
-        for c in channels:
-            layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1),
-                       nn.GroupNorm(math.gcd(8, c), c), nn.SiLU()]
-            c_in = c
-        layers += [nn.Conv2d(c_in, cfg.dim, 1), nn.AdaptiveAvgPool2d(grid)]
-        self.cnn = nn.Sequential(*layers)
+        self.cnn = nn.Sequential(*frame_cnn(channels, cfg.dim, grid))
         self.pos = nn.Parameter(torch.randn(n_tokens, cfg.dim) * 0.02)
 
     def fuse(self, **inputs: torch.Tensor) -> torch.Tensor:
